@@ -1,0 +1,142 @@
+"""Shared machinery of every rzjax task: a Brax env over one MJX model, stepped at 20 Hz."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+__all__ = ["MjxTask", "State", "TaskConfig", "nan_guard"]
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Settings every task shares; tasks subclass this with their own fields."""
+
+    episode_length: int = 50
+    ctrl_dt: float = 0.05  # ManiSkill's 20 Hz control period.
+    sim_dt: float = 0.005  # MJX-stable physics step; ManiSkill's PhysX used 0.01 s.
+
+    @property
+    def n_substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.ctrl_dt / self.sim_dt))
+
+
+def nan_guard(state: State) -> State:
+    """End the episode and zero reward/obs where physics or observations went non-finite.
+
+    A NaN must never reach PPO: the step is marked done (so auto-reset replaces the data),
+    counted in ``metrics['nan']`` and its reward and observation are zeroed.
+    """
+    data = state.pipeline_state
+    finite = (
+        jnp.all(jnp.isfinite(data.qpos))
+        & jnp.all(jnp.isfinite(data.qvel))
+        & jnp.all(jnp.isfinite(state.obs))
+        & jnp.isfinite(state.reward)
+    )
+    bad = ~finite
+    metrics = dict(state.metrics)
+    metrics["nan"] = jnp.maximum(metrics.get("nan", 0.0), bad.astype(jnp.float32))
+    return state.replace(
+        obs=jnp.where(bad, jnp.zeros_like(state.obs), jnp.nan_to_num(state.obs)),
+        reward=jnp.where(bad, 0.0, state.reward),
+        done=jnp.where(bad, 1.0, state.done),
+        metrics=metrics,
+    )
+
+
+class MjxTask(Env):
+    """Base class: owns the MjModel/mjx.Model pair, substepping, NaN guard and rendering.
+
+    Subclasses set ``name``, ``goal``, ``camera`` and implement ``_build_mj_model``, ``reset``,
+    ``step``, ``progress`` and ``action_size``. The state is Brax's ``State`` whose
+    ``pipeline_state`` is the ``mjx.Data``, so Brax's training wrappers work unchanged.
+    """
+
+    name: str = ""
+    goal: str = ""
+    camera: str = ""
+
+    def __init__(self, config: TaskConfig):
+        self._config = config
+        self._mj_model = self._build_mj_model()
+        self._mj_model.opt.timestep = config.sim_dt
+        self._mjx_model = mjx.put_model(self._mj_model)
+
+    # -- to implement ------------------------------------------------------------------
+    def _build_mj_model(self) -> mujoco.MjModel:
+        raise NotImplementedError
+
+    def progress(self, state: State) -> jax.Array:
+        """Ground-truth completion in [0, 1]."""
+        raise NotImplementedError
+
+    # -- shared ----------------------------------------------------------------------------
+    @property
+    def config(self) -> TaskConfig:
+        """The task's frozen configuration."""
+        return self._config
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The host MuJoCo model (for rendering references and viewers)."""
+        return self._mj_model
+
+    @property
+    def mjx_model(self) -> mjx.Model:
+        """The device model used in reset/step."""
+        return self._mjx_model
+
+    @property
+    def episode_length(self) -> int:
+        """Control steps per episode (ManiSkill's max_episode_steps)."""
+        return self._config.episode_length
+
+    @property
+    def dt(self) -> float:
+        """Control period in seconds."""
+        return self._config.ctrl_dt
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the flat state observation."""
+        rng = jax.random.PRNGKey(0)
+        return int(jax.eval_shape(self.reset, rng).obs.shape[-1])
+
+    @property
+    def backend(self) -> str:
+        """Brax backend name."""
+        return "mjx"
+
+    def physics_step(self, data: mjx.Data, ctrl: jax.Array) -> mjx.Data:
+        """Hold ``ctrl`` constant for one control period of MJX substeps."""
+        data = data.replace(ctrl=ctrl)
+
+        def body(d, _):
+            return mjx.step(self._mjx_model, d), None
+
+        data, _ = jax.lax.scan(body, data, None, length=self._config.n_substeps)
+        return data
+
+    def render_fn(
+        self, height: int = 224, width: int = 224, options: Any = None
+    ) -> Callable[[mjx.Data], jax.Array]:
+        """A pure ``mjx.Data -> uint8[H, W, 3]`` renderer of this task's camera."""
+        from rzjax import render as rzr  # local: rendering is optional for state-only use
+
+        opts = options if options is not None else rzr.RenderOptions()
+        scene = rzr.build_scene(self._mj_model, opts)
+        camera = self.camera
+
+        def fn(data: mjx.Data) -> jax.Array:
+            return rzr.render(scene, data, camera, height, width, opts)
+
+        return fn

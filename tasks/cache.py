@@ -1,0 +1,45 @@
+"""On-disk cache of robot models built from example-robot-data (so GPU hosts need no package)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+
+def cache_dir() -> Path:
+    """``$RZJAX_CACHE_DIR/robots`` or ``~/.cache/rzjax/robots``."""
+    root = os.environ.get("RZJAX_CACHE_DIR") or Path.home() / ".cache" / "rzjax"
+    return Path(root) / "robots"
+
+
+def example_robot_data_dir() -> Path:
+    """The example-robot-data ``robots/`` folder, or a clear error naming the fix."""
+    import importlib.util
+
+    for site in map(Path, __import__("sys").path):
+        cand = site / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if cand.is_dir():
+            return cand
+    if importlib.util.find_spec("example_robot_data") is not None:
+        import example_robot_data  # type: ignore[import-not-found]
+
+        return Path(example_robot_data.getModelPath("")) / "robots"
+    raise FileNotFoundError(
+        "example-robot-data is not installed and no cached robot model was found in "
+        f"{cache_dir()}; run `pip install example-robot-data` (or copy a cache built on another "
+        "machine there, or point RZJAX_CACHE_DIR at one)."
+    )
+
+
+def cached_xml(key: str, build: Callable[[], str]) -> str:
+    """Return the MJCF text cached under ``key``, building and storing it on a miss."""
+    path = cache_dir() / f"{key}.xml"
+    if path.is_file():
+        return path.read_text()
+    xml = build()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(xml)
+    tmp.replace(path)
+    return xml

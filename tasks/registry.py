@@ -1,0 +1,47 @@
+"""Task registry: ``make(name, **overrides)`` with validated overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from typing import Any
+
+# name -> "module:Class"; modules are imported lazily so importing the registry is cheap.
+_TASKS: dict[str, str] = {
+    "push_cube": "rzjax.tasks.push_cube:PushCube",
+    "stack_cube": "rzjax.tasks.stack_cube:StackCube",
+    "peg_insertion": "rzjax.tasks.peg_insertion:PegInsertion",
+    "open_drawer": "rzjax.tasks.open_drawer:OpenDrawer",
+    "anymal_reach": "rzjax.tasks.anymal_reach:AnymalReach",
+}
+
+
+def names() -> list[str]:
+    """Names accepted by ``make``."""
+    return sorted(_TASKS)
+
+
+def task_class(name: str) -> type:
+    """The task class registered under ``name``."""
+    if name not in _TASKS:
+        raise ValueError(f"unknown task {name!r}; valid tasks: {', '.join(names())}")
+    module, cls = _TASKS[name].split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def default_config(name: str) -> Any:
+    """The default frozen config of task ``name``."""
+    return task_class(name).config_class()
+
+
+def make(name: str, **overrides: Any):
+    """Build task ``name``; keyword overrides replace fields of its config (typos raise)."""
+    cls = task_class(name)
+    base = cls.config_class()
+    valid = {f.name for f in dataclasses.fields(base)}
+    unknown = sorted(set(overrides) - valid)
+    if unknown:
+        raise ValueError(
+            f"unknown override(s) {unknown} for task {name!r}; valid: {', '.join(sorted(valid))}"
+        )
+    return cls(dataclasses.replace(base, **overrides))
