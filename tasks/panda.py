@@ -1,0 +1,425 @@
+"""The Franka Panda of ManiSkill, built from example-robot-data's URDF with MjSpec and cached.
+
+Model (``panda_v1``):
+
+* Kinematics and inertias are read from ``panda_description/urdf/panda.urdf`` (the same arm
+  as ManiSkill's ``panda_v2.urdf``); the fixed ``link8``/``hand`` joints are folded into one
+  ``panda_hand`` body, a ``tcp`` site sits 0.1034 m along its +z.
+* Visuals are primitives fitted at build time to the package's STL collision meshes (one
+  white capsule per link along the vertices' principal axis, dark-grey rings at the joints, a
+  dark-grey box hand, the URDF's four finger boxes), because MuJoCo cannot read the DAE
+  visuals and the in-graph renderer only ray-casts primitives.
+* Collisions (``ROBOT`` bits of ``tasks.scene``): only a box pad at each finger tip (the URDF's
+  "rubber tip" box, friction 2.0 as ManiSkill's finger material) and a hand capsule. The arm
+  links never collide (ManiSkill's arm meshes rarely touch anything in these tasks).
+* ``gravcomp=1`` on every robot body: ManiSkill disables gravity on the robot links.
+* Position actuators kp 1000, kv 100, force +-100 on the 7 arm joints and on each finger (the
+  two finger actuators receive the same target, as ManiSkill's mimic controller).
+
+Controller ``pd_joint_delta_pos``: action 8-D in [-1, 1]; arm target = measured qpos + 0.1 a,
+gripper target 0.015 + 0.025 a in [-0.01, 0.04] m for both fingers.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from rzjax.tasks import cache
+from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
+
+PANDA_KEY = "panda_v2"
+BASE_POS = (-0.615, 0.0, 0.0)
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+JOINTS = ARM_JOINTS + FINGER_JOINTS
+REST_QPOS = (0.0, math.pi / 8, 0.0, -5 * math.pi / 8, 0.0, 3 * math.pi / 4, math.pi / 4, 0.04, 0.04)
+TCP_OFFSET = 0.1034
+KP, KV, FORCE_LIMIT = 1000.0, 100.0, 100.0
+ARM_DELTA = 0.1  # rad per control step at |a| = 1.
+GRIPPER_LOW, GRIPPER_HIGH = -0.01, 0.04
+FINGER_FRICTION = 2.0
+ACTION_SIZE = 8
+
+WHITE = (0.93, 0.93, 0.93, 1.0)
+DARK = (0.22, 0.22, 0.24, 1.0)
+
+__all__ = [
+    "ACTION_SIZE",
+    "BASE_POS",
+    "REST_QPOS",
+    "PandaIndices",
+    "add_panda",
+    "gripper_ctrl",
+    "ik_action",
+    "joint_delta_ctrl",
+    "new_panda_spec",
+    "panda_mjcf",
+    "rest_qpos",
+    "sanitize_action",
+    "tcp_pose",
+]
+
+
+# -- building the model (host) ----------------------------------------------------------
+def _read_stl(path: Path) -> np.ndarray:
+    """Vertices (n, 3) of a binary STL file."""
+    raw = path.read_bytes()
+    count = int(np.frombuffer(raw[80:84], np.uint32)[0])
+    if len(raw) != 84 + 50 * count:
+        raise ValueError(f"{path} is not a binary STL file")
+    rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    tris = np.frombuffer(raw[84:], rec, count=count)
+    return np.unique(tris["v"].reshape(-1, 3).astype(np.float64), axis=0)
+
+
+def _rpy_quat(rpy) -> np.ndarray:
+    """URDF roll-pitch-yaw (fixed XYZ) to a MuJoCo wxyz quaternion."""
+    quats = []
+    for angle, axis in zip(rpy, np.eye(3), strict=True):
+        q = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(q, axis, float(angle))
+        quats.append(q)
+    out, tmp = np.zeros(4), np.zeros(4)
+    mujoco.mju_mulQuat(tmp, quats[2], quats[1])  # R = Rz Ry Rx
+    mujoco.mju_mulQuat(out, tmp, quats[0])
+    return out
+
+
+def _floats(text: str | None, default=(0.0, 0.0, 0.0)) -> tuple[float, ...]:
+    return tuple(float(x) for x in text.split()) if text else tuple(default)
+
+
+def _fit_capsule(verts: np.ndarray) -> tuple[np.ndarray, float]:
+    """A capsule (fromto, radius) along the vertices' principal axis covering most of them."""
+    centre = verts.mean(axis=0)
+    rel = verts - centre
+    axis = np.linalg.svd(rel, full_matrices=False)[2][0]
+    t = rel @ axis
+    radial = np.linalg.norm(rel - np.outer(t, axis), axis=1)
+    radius = float(np.quantile(radial, 0.8))
+    lo, hi = t.min() + radius, t.max() - radius
+    if hi < lo:
+        lo = hi = 0.5 * (t.min() + t.max())
+    return np.concatenate([centre + lo * axis, centre + hi * axis]), radius
+
+
+def _urdf_tree(urdf: Path):
+    root = ET.parse(urdf).getroot()
+    links = {ln.get("name"): ln for ln in root.findall("link")}
+    joints = {}
+    for jn in root.findall("joint"):
+        joints[jn.find("child").get("link")] = jn
+    return links, joints
+
+
+def _set_inertial(body, link) -> None:
+    inertial = link.find("inertial")
+    mass = float(inertial.find("mass").get("value"))
+    if mass <= 0:
+        return
+    origin = inertial.find("origin")
+    i = inertial.find("inertia").attrib
+    body.mass = mass
+    body.ipos = _floats(origin.get("xyz") if origin is not None else None)
+    body.fullinertia = [float(i[k]) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
+    body.explicitinertial = True
+
+
+def _build_panda_xml() -> str:
+    """Build the Panda MJCF text from example-robot-data (needs the package)."""
+    pkg = cache.example_robot_data_dir() / "panda_description"
+    links, joints = _urdf_tree(pkg / "urdf" / "panda.urdf")
+    meshes = pkg / "meshes" / "collision"
+    spec = mujoco.MjSpec()
+    spec.modelname = "panda"
+    spec.compiler.degree = False
+
+    body = spec.worldbody.add_body(name="panda_link0", gravcomp=1.0)
+    _set_inertial(body, links["panda_link0"])
+    _add_link_visual(body, _read_stl(meshes / "link0.stl"), "panda_link0", ring=False)
+    for i in range(1, 8):
+        name = f"panda_link{i}"
+        jn = joints[name]
+        origin = jn.find("origin")
+        child = body.add_body(
+            name=name,
+            pos=_floats(origin.get("xyz")),
+            quat=_rpy_quat(_floats(origin.get("rpy"))),
+            gravcomp=1.0,
+        )
+        _set_inertial(child, links[name])
+        lim = jn.find("limit")
+        child.add_joint(
+            name=jn.get("name"),
+            type=mujoco.mjtJoint.mjJNT_HINGE,
+            axis=(0.0, 0.0, 1.0),
+            range=(float(lim.get("lower")), float(lim.get("upper"))),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=float(jn.find("dynamics").get("damping")),
+        )
+        _add_link_visual(child, _read_stl(meshes / f"link{i}.stl"), name, ring=True)
+        body = child
+
+    # link8 (+0.107 m) and the -pi/4 hand joint are fixed: fold them into the hand body.
+    hand = body.add_body(
+        name="panda_hand",
+        pos=(0.0, 0.0, 0.107),
+        quat=_rpy_quat((0, 0, -math.pi / 4)),
+        gravcomp=1.0,
+    )
+    _set_inertial(hand, links["panda_hand"])
+    hv = _read_stl(meshes / "hand.stl")
+    lo, hi = hv.min(axis=0), hv.max(axis=0)
+    hand.add_geom(
+        name="hand_visual",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=(hi - lo) / 2,
+        pos=(hi + lo) / 2,
+        rgba=DARK,
+        group=2,
+        **VISUAL_BITS,
+    )
+    hand.add_geom(
+        name="hand_capsule",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        size=(0.03, 0, 0),
+        fromto=(0.0, -0.075, 0.03, 0.0, 0.075, 0.03),
+        group=3,
+        condim=3,
+        friction=(FINGER_FRICTION, 0.005, 0.0001),
+        **HAND_BITS,
+    )
+    hand.add_site(name="tcp", pos=(0.0, 0.0, TCP_OFFSET), size=(0.005, 0, 0), group=4)
+    for side, jname, sign in (("left", FINGER_JOINTS[0], 1.0), ("right", FINGER_JOINTS[1], -1.0)):
+        lname = f"panda_{side}finger"
+        jn = joints[lname]
+        finger = hand.add_body(name=lname, pos=_floats(jn.find("origin").get("xyz")), gravcomp=1.0)
+        _set_inertial(finger, links[lname])
+        lim = jn.find("limit")
+        finger.add_joint(
+            name=jname,
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=(0.0, sign, 0.0),
+            range=(float(lim.get("lower")), float(lim.get("upper"))),
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=float(jn.find("dynamics").get("damping")),
+        )
+        boxes = links[lname].findall("collision")
+        for k, col in enumerate(boxes):
+            origin = col.find("origin")
+            size = np.asarray(_floats(col.find("geometry/box").get("size"))) / 2
+            kw = {
+                "type": mujoco.mjtGeom.mjGEOM_BOX,
+                "size": size,
+                "pos": _floats(origin.get("xyz")),
+                "quat": _rpy_quat(_floats(origin.get("rpy"))),
+            }
+            finger.add_geom(
+                name=f"{side}_finger_visual{k}", rgba=DARK, group=2, **VISUAL_BITS, **kw
+            )
+            if k == len(boxes) - 1:  # the rubber tip is the grasping pad
+                finger.add_geom(
+                    name=f"{side}_pad",
+                    group=3,
+                    condim=3,
+                    friction=(FINGER_FRICTION, 0.005, 0.0001),
+                    **ROBOT_BITS,
+                    **kw,
+                )
+
+    for jname in JOINTS:
+        act = spec.add_actuator(name=jname.replace("panda_", "act_"), target=jname)
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.set_to_position(kp=KP, kv=KV)
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = (-FORCE_LIMIT, FORCE_LIMIT)
+        if jname in FINGER_JOINTS:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = (GRIPPER_LOW, GRIPPER_HIGH)
+        else:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    spec.compile()  # validate before caching
+    return spec.to_xml()
+
+
+def _add_link_visual(body, verts: np.ndarray, name: str, ring: bool) -> None:
+    fromto, radius = _fit_capsule(verts)
+    body.add_geom(
+        name=f"{name}_visual",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        size=(radius, 0, 0),
+        fromto=fromto,
+        rgba=WHITE,
+        group=2,
+        **VISUAL_BITS,
+    )
+    if ring:  # a dark band at the joint axis, the Panda's joint seam
+        near = verts[np.linalg.norm(verts[:, :2], axis=1) < 0.08]
+        r = float(np.quantile(np.linalg.norm(near[:, :2], axis=1), 0.9)) if len(near) else radius
+        body.add_geom(
+            name=f"{name}_ring",
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=(r + 0.002, 0.012, 0),
+            rgba=DARK,
+            group=2,
+            **VISUAL_BITS,
+        )
+
+
+def panda_mjcf() -> str:
+    """The cached Panda MJCF text (built from example-robot-data on a cache miss)."""
+    return cache.cached_xml(PANDA_KEY, _build_panda_xml)
+
+
+def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
+    """A task spec that starts as the Panda (base at ``pos``) with the tasks' solver options.
+
+    Preferred over ``add_panda``: building on the robot spec keeps the original names
+    without MjSpec's empty-prefix attach warning. ``solver`` goes to ``scene.set_solver``.
+    """
+    from rzjax.tasks.scene import set_solver
+
+    spec = mujoco.MjSpec.from_string(panda_mjcf())
+    spec.modelname = "task"
+    spec.body("panda_link0").pos = tuple(float(x) for x in pos)
+    set_solver(spec, **solver)
+    return spec
+
+
+def add_panda(spec: mujoco.MjSpec, pos=BASE_POS) -> None:
+    """Attach the Panda (bodies, joints, actuators) to ``spec`` with its base at ``pos``."""
+    import warnings
+
+    robot = mujoco.MjSpec.from_string(panda_mjcf())
+    frame = spec.worldbody.add_frame(pos=tuple(float(x) for x in pos))
+    with warnings.catch_warnings():  # names stay unprefixed on purpose; we never re-save it
+        warnings.simplefilter("ignore", UserWarning)
+        spec.attach(robot, frame=frame, prefix="")
+
+
+# -- indices and pure-JAX helpers ---------------------------------------------------------
+class PandaIndices(NamedTuple):
+    """Addresses of the Panda inside a compiled task model (Python ints / tuples)."""
+
+    qpos: tuple[int, ...]  # 9 qpos addresses, ManiSkill's joint order
+    dof: tuple[int, ...]  # 9 dof addresses
+    act: tuple[int, ...]  # 9 actuator ids (7 arm + 2 fingers)
+    tcp_site: int
+    hand_body: int
+    left_pad: int
+    right_pad: int
+    hand_geom: int
+
+    @classmethod
+    def from_model(cls, m: mujoco.MjModel) -> PandaIndices:
+        """Look the Panda's joints, actuators, site and pads up by name."""
+        jid = [m.joint(n).id for n in JOINTS]
+        return cls(
+            qpos=tuple(int(m.jnt_qposadr[j]) for j in jid),
+            dof=tuple(int(m.jnt_dofadr[j]) for j in jid),
+            act=tuple(m.actuator(n.replace("panda_", "act_")).id for n in JOINTS),
+            tcp_site=m.site("tcp").id,
+            hand_body=m.body("panda_hand").id,
+            left_pad=m.geom("left_pad").id,
+            right_pad=m.geom("right_pad").id,
+            hand_geom=m.geom("hand_capsule").id,
+        )
+
+
+def sanitize_action(action: jax.Array, size: int = ACTION_SIZE) -> tuple[jax.Array, jax.Array]:
+    """Check the shape (host-time error), zero non-finite entries, clip to [-1, 1].
+
+    Returns ``(action, was_bad)`` where ``was_bad`` flags a non-finite input.
+    """
+    action = jnp.asarray(action)
+    if action.shape != (size,):
+        raise ValueError(f"action must have shape ({size},), got {tuple(action.shape)}")
+    bad = ~jnp.all(jnp.isfinite(action))
+    clean = jnp.clip(jnp.where(jnp.isfinite(action), action, 0.0), -1.0, 1.0)
+    return clean.astype(jnp.float32), bad
+
+
+def gripper_ctrl(a: jax.Array) -> jax.Array:
+    """Absolute finger target in [-0.01, 0.04] m for a gripper action in [-1, 1]."""
+    mid, half = 0.5 * (GRIPPER_HIGH + GRIPPER_LOW), 0.5 * (GRIPPER_HIGH - GRIPPER_LOW)
+    return mid + half * a
+
+
+def joint_delta_ctrl(robot_qpos: jax.Array, action: jax.Array) -> jax.Array:
+    """pd_joint_delta_pos: 9 actuator targets from the 9 measured joints and an 8-D action."""
+    g = gripper_ctrl(action[7])
+    return jnp.concatenate([robot_qpos[:7] + ARM_DELTA * action[:7], jnp.stack([g, g])])
+
+
+def rest_qpos(rng: jax.Array, noise: float = 0.02, j7: float = math.pi / 4) -> jax.Array:
+    """ManiSkill's rest keyframe plus N(0, noise) on the arm joints; fingers open at 0.04."""
+    base = jnp.asarray(REST_QPOS, jnp.float32).at[6].set(j7)
+    arm_noise = noise * jax.random.normal(rng, (7,))
+    return base.at[:7].add(arm_noise)
+
+
+def tcp_pose(data, idx: PandaIndices) -> jax.Array:
+    """TCP pose [x, y, z, qw, qx, qy, qz] from the data's site frame."""
+    pos = data.site_xpos[idx.tcp_site]
+    mat = data.site_xmat[idx.tcp_site].reshape(3, 3)
+    return jnp.concatenate([pos, mat_to_quat(mat)])
+
+
+def mat_to_quat(mat: jax.Array) -> jax.Array:
+    """Rotation matrix to a wxyz unit quaternion (branch-free, jit-friendly)."""
+    m00, m01, m02 = mat[0, 0], mat[0, 1], mat[0, 2]
+    m10, m11, m12 = mat[1, 0], mat[1, 1], mat[1, 2]
+    m20, m21, m22 = mat[2, 0], mat[2, 1], mat[2, 2]
+    w = jnp.sqrt(jnp.maximum(0.0, 1.0 + m00 + m11 + m22)) / 2
+    x = jnp.sqrt(jnp.maximum(0.0, 1.0 + m00 - m11 - m22)) / 2
+    y = jnp.sqrt(jnp.maximum(0.0, 1.0 - m00 + m11 - m22)) / 2
+    z = jnp.sqrt(jnp.maximum(0.0, 1.0 - m00 - m11 + m22)) / 2
+    x = jnp.copysign(x, m21 - m12)
+    y = jnp.copysign(y, m02 - m20)
+    z = jnp.copysign(z, m10 - m01)
+    q = jnp.stack([w, x, y, z])
+    return q / jnp.linalg.norm(q)
+
+
+def ik_action(
+    mjx_model,
+    data,
+    idx: PandaIndices,
+    target_pos: jax.Array,
+    target_mat: jax.Array | None,
+    gripper: jax.Array,
+    *,
+    damping: float = 0.05,
+    rot_weight: float = 0.5,
+) -> jax.Array:
+    """One damped-least-squares step toward a TCP pose, as an 8-D pd_joint_delta_pos action.
+
+    ``target_mat`` (3x3, columns = world axes of the desired TCP frame) may be None for a
+    position-only target. ``gripper`` is the raw gripper action in [-1, 1]. Uses ``mjx.jac`` at
+    the TCP point on the hand body; the data must hold current kinematics.
+    """
+    from mujoco import mjx
+
+    pos = data.site_xpos[idx.tcp_site]
+    jacp, jacr = mjx.jac(mjx_model, data, pos, jnp.asarray(idx.hand_body))
+    arm = jnp.asarray(idx.dof[:7])
+    jp, jr = jacp[arm].T, jacr[arm].T  # (3, 7)
+    err_p = target_pos - pos
+    if target_mat is None:
+        jac, err = jp, err_p
+    else:
+        cur = data.site_xmat[idx.tcp_site].reshape(3, 3)
+        err_r = 0.5 * jnp.sum(jnp.cross(cur.T, target_mat.T), axis=0)
+        jac = jnp.concatenate([jp, rot_weight * jr])
+        err = jnp.concatenate([err_p, rot_weight * err_r])
+    jjt = jac @ jac.T + damping**2 * jnp.eye(jac.shape[0])
+    dq = jac.T @ jnp.linalg.solve(jjt, err)
+    a_arm = jnp.clip(dq / ARM_DELTA, -1.0, 1.0)
+    return jnp.concatenate([a_arm, jnp.reshape(gripper, (1,))]).astype(jnp.float32)
