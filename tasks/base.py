@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -12,7 +12,22 @@ import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-__all__ = ["MjxTask", "State", "TaskConfig", "nan_guard"]
+__all__ = ["MjxTask", "Oracle", "State", "TaskConfig", "nan_guard", "oracle"]
+
+
+class Oracle(NamedTuple):
+    """A scripted solver: ``init(state) -> ostate``, ``act(ostate, state) -> (action, ostate)``.
+
+    Both are pure JAX, so a rollout is a ``lax.scan`` and batches are a ``vmap``.
+    """
+
+    init: Callable[[State], Any]
+    act: Callable[[Any, State], tuple[jax.Array, Any]]
+
+
+def oracle(task: MjxTask) -> Oracle:
+    """The scripted solver of ``task`` (its ``make_oracle()``)."""
+    return task.make_oracle()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +93,10 @@ class MjxTask(Env):
     def progress(self, state: State) -> jax.Array:
         """Ground-truth completion in [0, 1]."""
         raise NotImplementedError
+
+    def make_oracle(self) -> Oracle:
+        """The task's scripted solver (see ``Oracle``)."""
+        raise NotImplementedError(f"task {self.name!r} has no oracle")
 
     # -- shared ----------------------------------------------------------------------------
     @property
