@@ -1,0 +1,113 @@
+"""CLIP model configurations (frozen dataclasses) and derived quantities."""
+
+from __future__ import annotations
+
+import dataclasses
+
+RANDOM_FIXTURE_LABEL = "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)"
+ACTIVATIONS = ("quick_gelu", "gelu")
+
+# OpenAI preprocessing constants (openai/CLIP clip/clip.py `_transform`).
+CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
+CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
+
+
+@dataclasses.dataclass(frozen=True)
+class CLIPConfig:
+    """Hyper-parameters of a ViT CLIP model; hashable, so usable as a static jit argument."""
+
+    name: str
+    image_size: int
+    patch_size: int
+    vision_width: int
+    vision_layers: int
+    vision_heads: int
+    text_width: int
+    text_layers: int
+    text_heads: int
+    embed_dim: int
+    context_length: int = 77
+    vocab_size: int = 49408
+    activation: str = "quick_gelu"
+    random_fixture: bool = False
+    mlp_ratio: int = 4
+    ln_eps: float = 1e-5
+
+    def __post_init__(self):
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if self.image_size % self.patch_size:
+            raise ValueError(
+                f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}"
+            )
+        for tower in ("vision", "text"):
+            width, heads = getattr(self, f"{tower}_width"), getattr(self, f"{tower}_heads")
+            if width % heads:
+                raise ValueError(f"{tower}_width {width} is not divisible by {tower}_heads {heads}")
+
+    @property
+    def grid(self) -> int:
+        """Patches per image side."""
+        return self.image_size // self.patch_size
+
+    @property
+    def vision_tokens(self) -> int:
+        """Vision sequence length including the class token."""
+        return self.grid**2 + 1
+
+    def to_dict(self) -> dict:
+        """Plain-dict form for JSON."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CLIPConfig:
+        """Inverse of `to_dict`; unknown keys raise a ValueError naming them."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - fields)
+        if unknown:
+            raise ValueError(f"unknown CLIPConfig keys {unknown}; valid keys: {sorted(fields)}")
+        return cls(**d)
+
+
+_CONFIGS = {
+    "ViT-B-32": CLIPConfig("ViT-B-32", 224, 32, 768, 12, 12, 512, 12, 8, 512),
+    "ViT-B-16": CLIPConfig("ViT-B-16", 224, 16, 768, 12, 12, 512, 12, 8, 512),
+    "ViT-L-14": CLIPConfig("ViT-L-14", 224, 14, 1024, 24, 16, 768, 12, 12, 768),
+    "tiny": CLIPConfig(
+        "tiny", 32, 8, 64, 2, 2, 64, 2, 2, 32, random_fixture=True
+    ),
+}
+
+
+def config_names() -> tuple[str, ...]:
+    """Names accepted by `get_config`."""
+    return tuple(_CONFIGS)
+
+
+def get_config(name: str = "ViT-B-32", **overrides) -> CLIPConfig:
+    """Config by name ("ViT-B-32", "ViT-B-16", "ViT-L-14", "tiny"); fields overridable."""
+    if name not in _CONFIGS:
+        raise ValueError(f"unknown CLIP model {name!r}; valid names: {list(_CONFIGS)}")
+    return dataclasses.replace(_CONFIGS[name], **overrides)
+
+
+def describe(config: CLIPConfig) -> str:
+    """Human-readable model name for logs; random-weight fixtures say so loudly."""
+    if config.random_fixture:
+        return f"{RANDOM_FIXTURE_LABEL} [{config.name}]"
+    return f"CLIP {config.name} ({config.activation})"
+
+
+def image_flops(config: CLIPConfig) -> float:
+    """Matmul FLOPs (2 per multiply-add) of one image-tower forward: 8.82e9 for ViT-B/32."""
+    n, w = config.vision_tokens, config.vision_width
+    patch = config.grid**2 * 3 * config.patch_size**2 * w * 2
+    per_layer = n * w * w * (3 + 1 + 2 * config.mlp_ratio) * 2 + 2 * n * n * w * 2
+    return float(patch + config.vision_layers * per_layer + w * config.embed_dim * 2)
+
+
+def text_flops(config: CLIPConfig) -> float:
+    """Matmul FLOPs of one text-tower forward over the full context (5.96e9 for ViT-B/32)."""
+    n, w = config.context_length, config.text_width
+    per_layer = n * w * w * (3 + 1 + 2 * config.mlp_ratio) * 2 + 2 * n * n * w * 2
+    return float(config.text_layers * per_layer + w * config.embed_dim * 2)

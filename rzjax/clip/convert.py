@@ -1,0 +1,105 @@
+"""Convert a CLIP checkpoint to an rzjax folder (host side).
+
+    python -m rzjax.clip.convert SRC --out DST [--name ViT-B-32] [--activation quick_gelu]
+
+SRC is a .safetensors file (OpenAI/open_clip or transformers CLIPModel names), a PyTorch .bin
+(only with --allow-pickle), a folder holding one of those (e.g. a `save_pretrained` folder), or
+`hf://owner/repo` (downloaded through huggingface_hub; --filename, --revision).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from rzjax.clip.checkpoint import detect_format, infer_config, state_dict_to_params
+from rzjax.clip.config import describe
+from rzjax.clip.io import (
+    TOKENIZER_FILES,
+    WEIGHT_FILES,
+    read_state_dict,
+    save_converted,
+    source_hints,
+)
+
+HF_PREFIX = "hf://"
+
+
+def _resolve_local(src: str, allow_pickle: bool) -> str:
+    if os.path.isfile(src):
+        return src
+    if os.path.isdir(src):
+        for name in WEIGHT_FILES:
+            path = os.path.join(src, name)
+            if os.path.isfile(path) and (path.endswith(".safetensors") or allow_pickle):
+                return path
+        pickles = [n for n in WEIGHT_FILES if n.endswith(".bin")
+                   and os.path.isfile(os.path.join(src, n))]
+        hint = f" ({pickles} present: pass --allow-pickle to read it)" if pickles else ""
+        raise FileNotFoundError(f"no CLIP weight file in {src}; looked for {WEIGHT_FILES}{hint}")
+    raise FileNotFoundError(f"checkpoint not found: {src}")
+
+
+def download(repo_id: str, filename: str, revision: str | None = None) -> str:
+    """Fetch `filename` and any side files (configs, tokenizer) of `repo_id`; returns its path."""
+    from huggingface_hub import hf_hub_download
+
+    path = hf_hub_download(repo_id, filename, revision=revision)
+    for side in ("config.json", "open_clip_config.json", *TOKENIZER_FILES[:3]):
+        try:
+            hf_hub_download(repo_id, side, revision=revision)
+        except Exception:  # side files are optional; the bundled vocabulary is the fallback
+            continue
+    return path
+
+
+def convert(src: str, out: str, *, name: str | None = None, activation: str | None = None,
+            allow_pickle: bool = False, filename: str | None = None,
+            revision: str | None = None) -> str:
+    """Convert `src` (file, folder or hf://repo) into the rzjax folder `out`; returns `out`."""
+    source = {"src": src}
+    if src.startswith(HF_PREFIX):
+        repo_id = src[len(HF_PREFIX):]
+        filename = filename or WEIGHT_FILES[0]
+        path = download(repo_id, filename, revision)
+        source.update(repo_id=repo_id, filename=filename, revision=revision or "main")
+    else:
+        path = _resolve_local(src, allow_pickle)
+    side_dir = os.path.dirname(os.path.abspath(path))
+    sd = read_state_dict(path, allow_pickle=allow_pickle)
+    fmt = detect_format(sd)
+    hints = source_hints(side_dir)
+    if activation:
+        hints["activation"] = activation
+    config = infer_config(sd, fmt, name=name, **hints)
+    params = state_dict_to_params(sd, config, fmt)
+    source.update(file=os.path.basename(path), format=fmt)
+    return save_converted(out, params, config, source=source, tokenizer_dir=side_dir)
+
+
+def main(argv=None) -> int:
+    """CLI entry point."""
+    ap = argparse.ArgumentParser(prog="python -m rzjax.clip.convert", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("src", help="checkpoint file, folder, or hf://owner/repo")
+    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--name", help="architecture name to check against (e.g. ViT-B-32)")
+    ap.add_argument("--activation", choices=("quick_gelu", "gelu"),
+                    help="override the MLP activation (OpenAI weights: quick_gelu; LAION: gelu)")
+    ap.add_argument("--allow-pickle", action="store_true",
+                    help="allow reading PyTorch .bin pickles (needs torch; only trusted files)")
+    ap.add_argument("--filename", help="weight file inside an hf:// repo")
+    ap.add_argument("--revision", help="revision of an hf:// repo (branch, tag, refs/pr/N)")
+    args = ap.parse_args(argv)
+    out = convert(args.src, args.out, name=args.name, activation=args.activation,
+                  allow_pickle=args.allow_pickle, filename=args.filename, revision=args.revision)
+    from rzjax.clip.io import load_converted
+
+    _, config, meta = load_converted(out)
+    print(f"converted {args.src} ({meta['source']['format']} names) -> {out}: {describe(config)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""`load()`: converted CLIP weights from the local cache, else download + convert (host side)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from rzjax.clip.config import CLIPConfig, config_names, get_config
+from rzjax.clip.io import WEIGHT_FILES, is_converted, load_converted
+from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
+
+# Default sources: open_clip's `openai` tags point at these timm repos (OpenAI key names).
+DEFAULT_SOURCES = {
+    "ViT-B-32": "timm/vit_base_patch32_clip_224.openai",
+    "ViT-B-16": "timm/vit_base_patch16_clip_224.openai",
+    "ViT-L-14": "timm/vit_large_patch14_clip_224.openai",
+}
+
+
+class LoadedCLIP(NamedTuple):
+    """What `load` returns."""
+
+    params: dict
+    config: CLIPConfig
+    tokenizer: Tokenizer
+
+
+class WeightsUnavailableError(RuntimeError):
+    """Weights are neither cached nor downloadable; the message says what to run where."""
+
+
+def cache_root(cache_dir: str | None = None) -> str:
+    """cache_dir, else $RZJAX_CACHE_DIR/clip, else ~/.cache/rzjax/clip (read at call time)."""
+    if cache_dir:
+        return cache_dir
+    base = os.environ.get("RZJAX_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "rzjax")
+    return os.path.join(base, "clip")
+
+
+def cache_key(name: str, repo_id: str, filename: str, revision: str | None) -> str:
+    """Folder name of one converted source inside the cache."""
+    stem = filename.rsplit(".", 1)[0]
+    rev = (revision or "main").replace("/", "_")
+    return f"{name}--{repo_id.replace('/', '--')}--{rev}--{stem}"
+
+
+def _to_device(tree):
+    return jax.tree_util.tree_map(jnp.asarray, tree)
+
+
+def load_dir(directory: str) -> LoadedCLIP:
+    """LoadedCLIP from a converted folder (tokenizer from its files, else the bundled vocab)."""
+    params, config, _ = load_converted(directory)
+    return LoadedCLIP(_to_device(params), config,
+                      Tokenizer.from_dir(directory, config.context_length))
+
+
+def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str | None = None,
+         filename: str | None = None, revision: str | None = None) -> LoadedCLIP:
+    """(params, config, tokenizer) for a CLIP model: cached conversion, else download + convert."""
+    valid = list(DEFAULT_SOURCES)
+    if name not in config_names() or get_config(name).random_fixture:
+        hint = " (use rzjax.clip.tiny_random() for the test fixture)" if name == "tiny" else ""
+        raise ValueError(f"unknown CLIP model {name!r}{hint}; valid names: {valid}")
+    repo_id = repo_id or DEFAULT_SOURCES[name]
+    filename = filename or WEIGHT_FILES[0]
+    target = os.path.join(cache_root(cache_dir), cache_key(name, repo_id, filename, revision))
+    if is_converted(target):
+        return load_dir(target)
+    from rzjax.clip.convert import convert, download
+
+    try:
+        path = download(repo_id, filename, revision)
+    except Exception as e:
+        rev = f" --revision {revision}" if revision else ""
+        raise WeightsUnavailableError(
+            f"CLIP {name}: no converted copy in {target}, and downloading {filename} from "
+            f"huggingface.co/{repo_id} (revision {revision or 'main'}) failed: "
+            f"{type(e).__name__}: {e}\n"
+            f"On a machine with network access run:\n"
+            f"    python -m rzjax.clip.convert hf://{repo_id} --filename {filename}{rev} "
+            f"--name {name} --out {os.path.basename(target)}\n"
+            f"then copy the folder {os.path.basename(target)} to {target} on this machine "
+            f"(or set RZJAX_CACHE_DIR so that $RZJAX_CACHE_DIR/clip/{os.path.basename(target)} "
+            f"is that folder)."
+        ) from e
+    os.makedirs(os.path.dirname(target), exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=".converting-", dir=os.path.dirname(target))
+    try:
+        convert(path, tmp, name=name)
+        if not is_converted(target):  # another process may have finished first
+            os.replace(tmp, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return load_dir(target)
+
+
+def tiny_random(seed: int = 0) -> LoadedCLIP:
+    """Tiny random-weight CLIP for tests: RANDOM WEIGHTS, test fixture, not CLIP."""
+    from rzjax.clip.model import init_params
+
+    config = get_config("tiny")
+    params = init_params(config, jax.random.PRNGKey(seed))
+    tok = Tokenizer.from_bpe_gz() if find_bpe_gz() else Tokenizer.bytes_only()
+    return LoadedCLIP(params, config, tok)
