@@ -1,0 +1,232 @@
+"""Benchmark episodes: cached keyframes of successful oracle rollouts (host orchestration)."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from rzjax.completion.rollout import make_rollout, render_keyframes
+
+__all__ = [
+    "CACHE_VERSION",
+    "Episode",
+    "TaskHandle",
+    "collect_episodes",
+    "default_task_loader",
+    "select_stages",
+]
+
+CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskHandle:
+    """What the benchmark needs of one task: the env, its oracle and a pure renderer."""
+
+    name: str
+    env: Any
+    oracle: Any
+    render_fn: Callable[[Any], jax.Array]
+    goal: str
+    camera: str
+    n_steps: int
+    config_repr: str  # part of the cache key, so a changed task config re-rolls
+
+
+def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskHandle:
+    """Build ``rzjax.tasks.make(name)``, its oracle and its camera renderer."""
+    import rzjax.tasks as tasks
+    from rzjax.tasks.base import oracle
+
+    env = tasks.make(name)
+    return TaskHandle(
+        name=name,
+        env=env,
+        oracle=oracle(env),
+        render_fn=env.render_fn(height, width),
+        goal=env.goal,
+        camera=env.camera,
+        n_steps=int(env.episode_length),
+        config_repr=repr(env.config),
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """Keyframes of one rollout at nominal completion ``stages`` (host arrays)."""
+
+    task: str
+    seed: int
+    goal: str
+    camera: str
+    stages: np.ndarray  # float64[K] nominal completion
+    frames: np.ndarray  # uint8[K, H, W, 3]
+    progress: np.ndarray  # float32[K] task progress of each keyframe
+    steps: np.ndarray  # int32[K] control step of each keyframe
+    reached: np.ndarray  # bool[K]
+    trace: np.ndarray  # float32[T+1] progress at every step
+    success: bool
+    success_step: int
+
+    @property
+    def valid(self) -> bool:
+        """Successful and every stage's rule met (usable as a benchmark episode)."""
+        return bool(self.success and np.all(self.reached))
+
+
+def select_stages(ep: Episode, stages: Sequence[float]) -> Episode:
+    """The sub-episode at ``stages`` (each must be one of ``ep.stages``)."""
+    idx = []
+    for s in stages:
+        hit = np.flatnonzero(np.isclose(ep.stages, s, atol=1e-6))
+        if hit.size != 1:
+            raise ValueError(f"stage {s} not among the rollout's stages {ep.stages.tolist()}")
+        idx.append(int(hit[0]))
+    ix = np.asarray(idx)
+    return dataclasses.replace(
+        ep,
+        stages=ep.stages[ix],
+        frames=ep.frames[ix],
+        progress=ep.progress[ix],
+        steps=ep.steps[ix],
+        reached=ep.reached[ix],
+    )
+
+
+def _cache_path(cache_dir: Path, handle: TaskHandle, seed: int, stages: np.ndarray, hw) -> Path:
+    key = repr((CACHE_VERSION, handle.config_repr, handle.n_steps, stages.round(6).tolist(), hw))
+    digest = hashlib.sha1(key.encode()).hexdigest()[:10]
+    return cache_dir / f"{handle.name}_seed{seed}_{digest}.npz"
+
+
+def _save(path: Path, ep: Episode) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(
+        tmp,
+        task=ep.task,
+        seed=ep.seed,
+        goal=ep.goal,
+        camera=ep.camera,
+        stages=ep.stages,
+        frames=ep.frames,
+        progress=ep.progress,
+        steps=ep.steps,
+        reached=ep.reached,
+        trace=ep.trace,
+        success=ep.success,
+        success_step=ep.success_step,
+    )
+    tmp.replace(path)
+
+
+def _load(path: Path) -> Episode:
+    with np.load(path, allow_pickle=False) as z:
+        return Episode(
+            task=str(z["task"]),
+            seed=int(z["seed"]),
+            goal=str(z["goal"]),
+            camera=str(z["camera"]),
+            stages=z["stages"].astype(np.float64),
+            frames=z["frames"],
+            progress=z["progress"],
+            steps=z["steps"],
+            reached=z["reached"],
+            trace=z["trace"],
+            success=bool(z["success"]),
+            success_step=int(z["success_step"]),
+        )
+
+
+def _roll(handle: TaskHandle, seeds: Sequence[int], stages: np.ndarray) -> list[Episode]:
+    """Roll out ``seeds`` in one vmapped jit and render their keyframes."""
+    run = make_rollout(handle.env, handle.oracle, stages, handle.n_steps)
+    rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, dtype=np.uint32))
+    res = jax.jit(jax.vmap(run))(rngs)
+    render = jax.jit(lambda d: render_keyframes(handle.render_fn, d))
+    out = []
+    for i, seed in enumerate(seeds):
+        data_i = jax.tree_util.tree_map(lambda x, i=i: x[i], res.keyframe_data)
+        frames = np.asarray(render(data_i))
+        if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
+            raise ValueError(
+                f"{handle.name}: render_fn must return uint8[H, W, 3], got {frames.dtype} "
+                f"{frames.shape[1:]}"
+            )
+        out.append(
+            Episode(
+                task=handle.name,
+                seed=int(seed),
+                goal=handle.goal,
+                camera=handle.camera,
+                stages=stages.astype(np.float64),
+                frames=frames,
+                progress=np.asarray(res.keyframe_progress[i]),
+                steps=np.asarray(res.keyframe_step[i]),
+                reached=np.asarray(res.reached[i]),
+                trace=np.asarray(res.progress[i]),
+                success=bool(res.success[i]),
+                success_step=int(res.success_step[i]),
+            )
+        )
+    return out
+
+
+def collect_episodes(
+    handle: TaskHandle,
+    n_valid: int,
+    stages: Sequence[float],
+    *,
+    cache_dir: Path | None,
+    hw: tuple[int, int] = (224, 224),
+    first_seed: int = 0,
+    max_attempts: int | None = None,
+    batch: int = 8,
+    log: Callable[[str], None] = print,
+) -> tuple[list[Episode], list[Episode]]:
+    """The first ``n_valid`` successful episodes over seeds ``first_seed, first_seed+1, ...``.
+
+    Returns ``(valid, rejected)``. Episodes are cached per task+seed under ``cache_dir`` so a
+    rerun (e.g. with another CLIP model) skips physics and rendering. Raises if fewer than
+    ``n_valid`` of ``max_attempts`` (default ``3 * n_valid``) seeds succeed.
+    """
+    st = np.asarray(sorted(set(float(s) for s in stages)), dtype=np.float64)
+    max_attempts = max_attempts if max_attempts is not None else max(3 * n_valid, n_valid + 2)
+    valid: list[Episode] = []
+    rejected: list[Episode] = []
+    seed = first_seed
+    while len(valid) < n_valid:
+        if seed - first_seed >= max_attempts:
+            raise RuntimeError(
+                f"{handle.name}: only {len(valid)} of {max_attempts} oracle rollouts (seeds "
+                f"{first_seed}..{seed - 1}) succeeded, {n_valid} needed; rejected seeds: "
+                f"{[e.seed for e in rejected]} (max progress "
+                f"{[round(float(e.trace.max()), 3) for e in rejected]})"
+            )
+        want = min(max(n_valid - len(valid), 1), batch, first_seed + max_attempts - seed)
+        seeds = list(range(seed, seed + want))
+        seed += want
+        cached, missing = {}, []
+        for s in seeds:
+            path = _cache_path(cache_dir, handle, s, st, hw) if cache_dir else None
+            if path is not None and path.is_file():
+                cached[s] = _load(path)
+            else:
+                missing.append(s)
+        if missing:
+            t0 = time.perf_counter()
+            for ep in _roll(handle, missing, st):
+                cached[ep.seed] = ep
+                if cache_dir is not None:
+                    _save(_cache_path(cache_dir, handle, ep.seed, st, hw), ep)
+            log(f"  {handle.name}: rolled out seeds {missing} in {time.perf_counter() - t0:.1f}s")
+        for s in seeds:
+            (valid if cached[s].valid else rejected).append(cached[s])
+    return valid[:n_valid], rejected

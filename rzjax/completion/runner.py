@@ -1,0 +1,221 @@
+"""The benchmark end to end: episodes -> embeddings -> potentials -> metrics (host)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from rzjax.completion import paper
+from rzjax.completion.episodes import Episode, TaskHandle, collect_episodes, default_task_loader
+from rzjax.completion.methods import Captioner, Method, baseline_prompt, default_methods
+from rzjax.completion.methods import measure_latency as _latency
+from rzjax.completion.metrics import EPSILON
+from rzjax.completion.score import (
+    TASK_ORDER,
+    EpisodeScore,
+    distractor_goals,
+    embed_episodes,
+    score,
+    subset,
+)
+
+__all__ = ["BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
+
+
+def seeded_stages(n: int) -> tuple[float, ...]:
+    """``n`` evenly spaced completion stages from 0 to 1 (11 -> 0, 0.1, ..., 1)."""
+    if n < 2:
+        raise ValueError(f"need at least 2 stages, got {n}")
+    return tuple(float(round(x, 6)) for x in np.linspace(0.0, 1.0, n))
+
+
+@dataclasses.dataclass(frozen=True)
+class BenchConfig:
+    """What to run. Defaults reproduce the paper's benchmark plus the seeded variants."""
+
+    tasks: tuple[str, ...] = TASK_ORDER
+    seeds: int = 20  # seeded variant: successful episodes per task
+    n_seeded_stages: int = 11
+    run_seeded: bool = True
+    run_distractor: bool = True
+    height: int = 224
+    width: int = 224
+    alphas: tuple[float, ...] = (1.0, 0.9, 0.7, 0.5)
+    vlmrm_alpha: float = 0.5
+    n_boot: int = 2000
+    latency_repeats: int = 10
+    eps: float = EPSILON
+    first_seed: int = 0
+    rollout_batch: int = 8
+    baselines: tuple[tuple[str, str], ...] = ()  # VLM-RM baseline prompt overrides
+
+    def __post_init__(self):
+        if not self.tasks:
+            raise ValueError("BenchConfig.tasks is empty")
+        if len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"BenchConfig.tasks has duplicates: {self.tasks}")
+        if self.run_seeded and self.seeds < 2:
+            raise ValueError(f"the seeded variant needs seeds >= 2, got {self.seeds}")
+        if self.n_boot < 100:
+            raise ValueError(f"n_boot={self.n_boot} is too small for a CI (>= 100)")
+
+
+@dataclasses.dataclass
+class BenchResult:
+    """Everything the report writer needs."""
+
+    config: BenchConfig
+    clip_label: str
+    device: str
+    methods: tuple[Method, ...]
+    tasks: tuple[str, ...]
+    paper_episodes: list[Episode]
+    seeded_episodes: list[Episode]
+    rejected: dict[str, list[int]]
+    paper: dict[str, list[EpisodeScore]]
+    paper_distractor: dict[str, list[EpisodeScore]]
+    seeded: dict[str, list[EpisodeScore]]
+    seeded_distractor: dict[str, list[EpisodeScore]]
+    latency_s: dict[str, float]
+    goals: dict[str, str]
+    distractors: dict[str, str]
+    baselines: dict[str, str]
+    timings: dict[str, float]
+    captioner_name: str | None = None
+    missing_tasks: dict[str, str] = dataclasses.field(default_factory=dict)
+
+
+def _paper_counts(tasks: Sequence[str]) -> dict[str, int]:
+    """Episodes per task in the paper's set (tasks outside the paper get one)."""
+    n = {t: sum(1 for tt, _ in paper.EPISODES if tt == t) for t in tasks}
+    return {t: max(c, 1) for t, c in n.items()}
+
+
+def run_benchmark(
+    config: BenchConfig,
+    embedder: Any,
+    *,
+    out_dir: Path | None,
+    loader: Callable[[str, int, int], TaskHandle] = default_task_loader,
+    captioner: Captioner | None = None,
+    captioner_name: str | None = None,
+    text_embed: Any = None,
+    log: Callable[[str], None] = print,
+) -> BenchResult:
+    """Run the paper benchmark (+ seeded and distractor variants) and return all scores.
+
+    Rollouts and keyframes are cached under ``out_dir/cache``; ``embedder`` is an
+    ``rzjax.reward.embedder.Embedder`` (e.g. ``ClipEmbedder(rzjax.clip.load(...))``).
+    """
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+    cache = Path(out_dir) / "cache" if out_dir is not None else None
+    st_paper = paper.PAPER_STAGES
+    st_seeded = seeded_stages(config.n_seeded_stages)
+    union = tuple(sorted(set(st_paper) | (set(st_seeded) if config.run_seeded else set())))
+    need = _paper_counts(config.tasks)
+
+    paper_eps: list[Episode] = []
+    seeded_eps: list[Episode] = []
+    rejected: dict[str, list[int]] = {}
+    goals: dict[str, str] = {}
+    t0 = time.perf_counter()
+    for task in config.tasks:
+        handle = loader(task, config.height, config.width)
+        goals[task] = handle.goal
+        n = max(need[task], config.seeds if config.run_seeded else 0)
+        valid, rej = collect_episodes(
+            handle,
+            n,
+            union,
+            cache_dir=cache,
+            hw=(config.height, config.width),
+            first_seed=config.first_seed,
+            batch=config.rollout_batch,
+            log=log,
+        )
+        rejected[task] = [e.seed for e in rej]
+        paper_eps += valid[: need[task]]
+        if config.run_seeded:
+            seeded_eps += valid
+        log(f"{task}: {len(valid)} successful episodes, rejected seeds {rejected[task]}")
+    # Paper row order: drawer x2, anymal, push, peg, stack.
+    order = {t: i for i, t in enumerate(TASK_ORDER)}
+    paper_eps.sort(key=lambda e: (order.get(e.task, len(order)), e.seed))
+    timings["episodes_s"] = time.perf_counter() - t0
+
+    methods = default_methods(config.alphas, config.vlmrm_alpha, with_caption=captioner is not None)
+    baselines = {t: baseline_prompt(t, dict(config.baselines)) for t in config.tasks}
+    distractors = {}
+    if config.run_distractor and len(config.tasks) >= 2:
+        distractors = distractor_goals(config.tasks, goals)
+    elif config.run_distractor:
+        log("distractor variant skipped: it needs at least 2 tasks")
+
+    t0 = time.perf_counter()
+    all_eps = seeded_eps if config.run_seeded else paper_eps
+    embedded = embed_episodes(all_eps, embedder, captioner, text_embed)
+    timings["embed_s"] = time.perf_counter() - t0
+    key = {(e.task, e.seed): i for i, e in enumerate(all_eps)}
+    emb_paper = subset(embedded, st_paper, [key[(e.task, e.seed)] for e in paper_eps])
+    paper_eps = list(emb_paper.episodes)  # the 4-keyframe view of each paper episode
+
+    t0 = time.perf_counter()
+    kw = dict(baselines=baselines, text_embed=text_embed, eps=config.eps)
+    res_paper = score(emb_paper, methods, embedder, **kw)
+    res_paper_d = (
+        score(emb_paper, methods, embedder, goals=distractors, **kw) if distractors else {}
+    )
+    res_seed, res_seed_d = {}, {}
+    if config.run_seeded:
+        emb_seed = subset(embedded, st_seeded)
+        res_seed = score(emb_seed, methods, embedder, **kw)
+        if distractors:
+            res_seed_d = score(emb_seed, methods, embedder, goals=distractors, **kw)
+    timings["score_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    frame = paper_eps[0].frames[-1]
+    goal_emb = np.asarray(embedder.embed_text([paper_eps[0].goal]))[0]
+    base_emb = np.asarray(embedder.embed_text([baselines[paper_eps[0].task]]))[0]
+    latency = {
+        m.key: _latency(
+            m,
+            embedder,
+            frame,
+            goal_emb,
+            base_emb,
+            captioner=captioner,
+            repeats=config.latency_repeats,
+        )
+        for m in methods
+    }
+    timings["latency_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - t_all
+    dev = jax.devices()[0]
+    return BenchResult(
+        config=config,
+        clip_label=str(embedder.name),
+        device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
+        methods=methods,
+        tasks=tuple(config.tasks),
+        paper_episodes=paper_eps,
+        seeded_episodes=seeded_eps,
+        rejected=rejected,
+        paper=res_paper,
+        paper_distractor=res_paper_d,
+        seeded=res_seed,
+        seeded_distractor=res_seed_d,
+        latency_s=latency,
+        goals=goals,
+        distractors=distractors,
+        baselines=baselines,
+        timings=timings,
+        captioner_name=captioner_name,
+    )
