@@ -32,12 +32,18 @@ def random_hf_model(config: CLIPConfig, seed: int = 0):
     import torch
     from transformers import CLIPModel
 
-    torch.manual_seed(seed)
-    model = CLIPModel(hf_config(config)).eval()
+    with torch.device("meta"):  # skip transformers' slow init; every tensor is set below
+        model = CLIPModel(hf_config(config))
+    model = model.to_empty(device="cpu").eval()
     gen = torch.Generator().manual_seed(seed)
     with torch.no_grad():
+        for name, buf in model.named_buffers():
+            if name.endswith("position_ids"):
+                buf.copy_(torch.arange(buf.shape[-1]).expand_as(buf))
+            else:
+                raise AssertionError(f"unexpected buffer {name}: initialise it here")
         for name, p in model.named_parameters():
-            noise = torch.randn(p.shape, generator=gen)
+            noise = torch.empty(p.shape).normal_(generator=gen)
             if name == "logit_scale":
                 p.fill_(np.log(1 / 0.07))
             elif "norm" in name and name.endswith("weight"):
@@ -86,7 +92,7 @@ def hf_to_openai_names(sd: dict, config: CLIPConfig) -> dict[str, np.ndarray]:
                 out[f"{o}ln_2.{t}"] = sd[f"{h}layer_norm2.{t}"]
                 out[f"{o}mlp.c_fc.{t}"] = sd[f"{h}mlp.fc1.{t}"]
                 out[f"{o}mlp.c_proj.{t}"] = sd[f"{h}mlp.fc2.{t}"]
-    return {k: np.ascontiguousarray(v) for k, v in out.items()}
+    return {k: np.array(v, order="C") for k, v in out.items()}  # keeps 0-d logit_scale 0-d
 
 
 def random_tokens(n: int, seed: int = 0, context_length: int = 77) -> np.ndarray:

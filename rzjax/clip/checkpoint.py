@@ -165,7 +165,7 @@ def check_keys(sd: dict, config: CLIPConfig, fmt: str) -> None:
             f"{k} {list(np.shape(sd[k]))}" for k in extra[:10])
             + (f" (+{len(extra) - 10} more)" if len(extra) > 10 else ""))
     for k in sorted(set(want) & have):
-        if tuple(np.shape(sd[k])) != want[k]:
+        if tuple(np.shape(sd[k])) != want[k] and not (k == "logit_scale" and np.size(sd[k]) == 1):
             problems.append(f"key {k} has shape {list(np.shape(sd[k]))}, expected {list(want[k])}")
     if problems:
         raise CheckpointError(f"{fmt} checkpoint does not match {config.name}: "
@@ -268,4 +268,4 @@ def state_dict_to_params(sd: dict, config: CLIPConfig, fmt: str | None = None) -
 def _contiguous(tree):
     if isinstance(tree, dict):
         return {k: _contiguous(v) for k, v in tree.items()}
-    return np.ascontiguousarray(tree, dtype=np.float32)
+    return np.array(tree, dtype=np.float32, order="C")  # keeps 0-d arrays 0-d

@@ -10,7 +10,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from rzjax.clip.config import CLIPConfig, config_names, get_config
+from rzjax.clip.config import CLIPConfig, get_config
 from rzjax.clip.io import WEIGHT_FILES, is_converted, load_converted
 from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
 
@@ -65,7 +65,7 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
          filename: str | None = None, revision: str | None = None) -> LoadedCLIP:
     """(params, config, tokenizer) for a CLIP model: cached conversion, else download + convert."""
     valid = list(DEFAULT_SOURCES)
-    if name not in config_names() or get_config(name).random_fixture:
+    if name not in DEFAULT_SOURCES:
         hint = " (use rzjax.clip.tiny_random() for the test fixture)" if name == "tiny" else ""
         raise ValueError(f"unknown CLIP model {name!r}{hint}; valid names: {valid}")
     repo_id = repo_id or DEFAULT_SOURCES[name]

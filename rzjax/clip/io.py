@@ -116,7 +116,7 @@ def save_converted(out_dir: str, params: dict, config: CLIPConfig, *, source: di
 
     os.makedirs(out_dir, exist_ok=True)
     meta = {"config": config.to_dict(), "source": source or {}, "format": "rzjax-clip-v1"}
-    flat = {k: np.ascontiguousarray(v, np.float32) for k, v in flatten(params).items()}
+    flat = {k: np.array(v, np.float32, order="C") for k, v in flatten(params).items()}
     tmp = os.path.join(out_dir, PARAMS_FILE + ".tmp")
     save_file(flat, tmp, metadata={"rzjax": json.dumps(meta)})
     os.replace(tmp, os.path.join(out_dir, PARAMS_FILE))
