@@ -1,0 +1,86 @@
+"""Frozen configuration of the Reward-Zero reward (potential, shaping, invocation)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
+R_BASES = ("difference", "potential")
+MODES = ("dense+zero", "zero")
+CLIP_DTYPES = ("auto", "float32", "bfloat16")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardZeroConfig:
+    """Everything that defines the Reward-Zero reward; hashable, so usable as a static arg.
+
+    Attributes:
+      potential: "clip_direct" (paper's default: alpha*cos(s, goal) - (1-alpha)*cos(s, s0)),
+        "vlmrm" (VLM-RM goal-baseline projection, needs ``baseline_prompts``), "caption"
+        (caption-embedding vs goal-embedding cosine, needs a ``caption_fn``) or "oracle"
+        (the env's ground-truth ``progress(state)``; no rendering, no CLIP: a mechanism check).
+      alpha: CLIP-direct goal weight; 1.0 is plain goal similarity.
+      vlmrm_alpha: VLM-RM projection strength (0 = plain cosine, 1 = only the goal-baseline
+        direction counts).
+      baseline_prompts: VLM-RM baseline sentences (e.g. "a robot arm and a cube on a table").
+      r_base: "difference" (Phi_t - Phi_{t-1}, potential-based shaping) or "potential" (Phi_t).
+      beta: completion-bonus weight. The paper's method section quotes 0.5, its experiments
+        and ablation (0.05 / 0.1 / 0.2) use 0.1; we default to the experiments' 0.1.
+      tau: activation threshold of sigma(k (Phi - tau)); paper default 0.7.
+      k: activation steepness; paper default 10.
+      weight: w in r = r_env + w * R ("dense+zero" mode).
+      mode: "dense+zero" adds w*R to the env reward, "zero" uses R alone.
+      interval: the potential is recomputed every ``interval`` env steps (global counter) and
+        held in between; the paper used 25 (ablation 50); 1 is our default.
+      resolution: render size (square) fed to CLIP; None = the CLIP model's input size.
+      clip_dtype: CLIP compute dtype; "auto" = bfloat16 on GPU, float32 elsewhere.
+      chunk_size: render+embed at most this many envs at once (bounds memory); None = all.
+    """
+
+    potential: str = "clip_direct"
+    alpha: float = 0.7
+    vlmrm_alpha: float = 0.5
+    baseline_prompts: tuple[str, ...] = ()
+    r_base: str = "difference"
+    beta: float = 0.1
+    tau: float = 0.7
+    k: float = 10.0
+    weight: float = 1.0
+    mode: str = "dense+zero"
+    interval: int = 1
+    resolution: int | None = None
+    clip_dtype: str = "auto"
+    chunk_size: int | None = None
+
+    def __post_init__(self):
+        def check(ok: bool, msg: str):
+            if not ok:
+                raise ValueError(f"RewardZeroConfig: {msg}")
+
+        check(self.potential in POTENTIALS, f"potential={self.potential!r}, valid: {POTENTIALS}")
+        check(self.r_base in R_BASES, f"r_base={self.r_base!r}, valid: {R_BASES}")
+        check(self.mode in MODES, f"mode={self.mode!r}, valid: {MODES}")
+        check(self.clip_dtype in CLIP_DTYPES,
+              f"clip_dtype={self.clip_dtype!r}, valid: {CLIP_DTYPES}")
+        check(0.0 <= self.alpha <= 1.0, f"alpha={self.alpha} must be in [0, 1]")
+        check(0.0 <= self.vlmrm_alpha <= 1.0, f"vlmrm_alpha={self.vlmrm_alpha} must be in [0, 1]")
+        check(self.k > 0, f"k={self.k} must be > 0")
+        check(self.beta >= 0, f"beta={self.beta} must be >= 0")
+        check(isinstance(self.interval, int) and self.interval >= 1,
+              f"interval={self.interval!r} must be an int >= 1")
+        res_ok = isinstance(self.resolution, int) and self.resolution >= 8
+        check(self.resolution is None or res_ok,
+              f"resolution={self.resolution!r} must be None or an int >= 8")
+        chunk_ok = isinstance(self.chunk_size, int) and self.chunk_size >= 1
+        check(self.chunk_size is None or chunk_ok,
+              f"chunk_size={self.chunk_size!r} must be None or an int >= 1")
+        check(isinstance(self.baseline_prompts, tuple),
+              "baseline_prompts must be a tuple of strings (hashable)")
+        if self.potential == "vlmrm":
+            check(len(self.baseline_prompts) > 0,
+                  'potential="vlmrm" needs at least one baseline prompt in baseline_prompts')
+
+    @property
+    def uses_clip(self) -> bool:
+        """Whether this configuration renders frames and runs CLIP."""
+        return self.potential != "oracle"

@@ -1,0 +1,165 @@
+"""Small stand-ins for tests, docs and CPU benchmarks: an MJX point mass and a fake embedder.
+
+``PointMass`` is a plain Brax env (not an rzjax task) with its own pure render function: it is
+also the worked example of wrapping a non-rzjax Brax env. ``FakeEmbedder`` is a deterministic
+random-projection "CLIP" (not a model; labelled as a test fixture).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+_XML = """
+<mujoco model="point_mass">
+  <option timestep="0.01"/>
+  <worldbody>
+    <body name="mass">
+      <joint name="x" type="slide" axis="1 0 0" damping="2"/>
+      <joint name="y" type="slide" axis="0 1 0" damping="2"/>
+      <geom type="sphere" size="0.02" mass="0.1"/>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="x" gear="1" ctrlrange="-1 1" ctrllimited="true"/>
+    <motor joint="y" gear="1" ctrlrange="-1 1" ctrllimited="true"/>
+  </actuator>
+</mujoco>
+"""
+
+
+class PointMass(Env):
+    """Push a point mass from near the origin to ``target``; 5 physics substeps per step.
+
+    ``physics="mjx"`` steps with ``mjx.step``; ``physics="euler"`` integrates the same dynamics
+    (mass 0.1, damping 2) analytically inside the ``mjx.Data``, which compiles in a fraction of
+    the time (CPU tests).
+    """
+
+    goal = "the dot is at the right edge of the image"
+
+    def __init__(self, target=(0.3, 0.0), n_substeps: int = 5, physics: str = "mjx"):
+        if physics not in ("mjx", "euler"):
+            raise ValueError(f"physics={physics!r}; valid: 'mjx', 'euler'")
+        self._mj_model = mujoco.MjModel.from_xml_string(_XML)
+        self._mjx_model = mjx.put_model(self._mj_model)
+        self._target = jnp.asarray(target, jnp.float32)
+        self._n_substeps = n_substeps
+        self._physics = physics
+
+    def _substep(self, _, d: mjx.Data) -> mjx.Data:
+        if self._physics == "mjx":
+            return mjx.step(self._mjx_model, d)
+        dt = self._mj_model.opt.timestep
+        qvel = d.qvel + dt * (d.ctrl / 0.1 - 20.0 * d.qvel)
+        return d.replace(qvel=qvel, qpos=d.qpos + dt * qvel, time=d.time + dt)
+
+    @property
+    def observation_size(self) -> int:
+        """qpos, qvel, target."""
+        return 6
+
+    @property
+    def action_size(self) -> int:
+        """Two motor forces."""
+        return 2
+
+    @property
+    def backend(self) -> str:
+        """Brax backend label."""
+        return "mjx"
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The host MuJoCo model."""
+        return self._mj_model
+
+    def _obs(self, data: mjx.Data) -> jax.Array:
+        return jnp.concatenate([data.qpos, data.qvel, self._target])
+
+    def _dist(self, data: mjx.Data) -> jax.Array:
+        return jnp.linalg.norm(data.qpos[:2] - self._target)
+
+    def reset(self, rng: jax.Array) -> State:
+        """Start within 5 cm of the origin, at rest."""
+        qpos = jax.random.uniform(rng, (2,), minval=-0.05, maxval=0.05)
+        data = mjx.make_data(self._mjx_model).replace(qpos=qpos)
+        if self._physics == "mjx":
+            data = mjx.forward(self._mjx_model, data)
+        zero = jnp.zeros(())
+        metrics = {"success": zero, "reward/dist": zero}
+        return State(data, self._obs(data), zero, zero, metrics, {})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Apply the force for ``n_substeps`` physics steps; success within 3 cm."""
+        data = state.pipeline_state.replace(ctrl=jnp.clip(action, -1.0, 1.0))
+        data = jax.lax.fori_loop(0, self._n_substeps, self._substep, data)
+        dist = self._dist(data)
+        success = (dist < 0.03).astype(jnp.float32)
+        reward = 1.0 - jnp.tanh(5.0 * dist)
+        metrics = {"success": success, "reward/dist": reward}
+        return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward,
+                             done=success, metrics=metrics)
+
+    def progress(self, state: State) -> jax.Array:
+        """1 at the target, 0 at 0.3 m or farther."""
+        return jnp.clip(1.0 - self._dist(state.pipeline_state) / 0.3, 0.0, 1.0)
+
+    def oracle_action(self, state: State) -> jax.Array:
+        """A proportional controller that drives the mass to the target."""
+        return jnp.clip(20.0 * (self._target - state.pipeline_state.qpos[:2]), -1.0, 1.0)
+
+    def render_fn(self, height: int = 32, width: int = 32):
+        """A pure ``mjx.Data -> uint8[H, W, 3]`` top view: a bright disc on a grey floor."""
+        ys, xs = jnp.meshgrid(
+            jnp.linspace(0.4, -0.4, height), jnp.linspace(-0.4, 0.4, width), indexing="ij"
+        )
+
+        def fn(data: mjx.Data) -> jax.Array:
+            px, py = data.qpos[0], data.qpos[1]
+            blob = jnp.exp(-((xs - px) ** 2 + (ys - py) ** 2) / (2 * 0.03**2))
+            img = jnp.stack([0.3 + 0.7 * blob, 0.3 + 0.5 * blob, 0.3 * (1 - blob)], axis=-1)
+            return (jnp.clip(img, 0.0, 1.0) * 255).astype(jnp.uint8)
+
+        return fn
+
+
+class FakeEmbedder:
+    """Deterministic random-projection embedder with the ``Embedder`` interface (a fixture)."""
+
+    name = "fake-embedder (RANDOM PROJECTION, test fixture, not CLIP)"
+
+    def __init__(self, dim: int = 16, image_size: int = 32, seed: int = 0):
+        self.image_size = image_size
+        self._dim = dim
+        self._proj = jax.random.normal(jax.random.PRNGKey(seed), (8 * 8 * 3, dim))
+
+    def embed_images(self, frames: jax.Array) -> jax.Array:
+        """uint8[B, H, W, 3] -> float32[B, D]: 8x8 average pool, projection, normalise."""
+        x = jnp.asarray(frames, jnp.float32) / 255.0
+        b, h, w, _ = x.shape
+        x = jax.image.resize(x, (b, 8, 8, 3), "linear").reshape(b, -1)
+        e = (x - 0.3) @ self._proj
+        return e / jnp.linalg.norm(e, axis=-1, keepdims=True)
+
+    def embed_tokens(self, tokens: jax.Array) -> jax.Array:
+        """int32[N, L] -> float32[N, D] via a fixed projection of the token ids."""
+        t = jnp.asarray(tokens, jnp.float32)[:, :8]
+        e = jnp.sin(t @ jnp.ones((8, self._dim)) + jnp.arange(self._dim))
+        return e / jnp.linalg.norm(e, axis=-1, keepdims=True)
+
+    def embed_text(self, sentences: Sequence[str]) -> np.ndarray:
+        """Host: a unit vector seeded by each sentence's hash."""
+        out = []
+        for s in sentences:
+            seed = int.from_bytes(hashlib.sha256(s.encode()).digest()[:4], "little")
+            v = np.random.default_rng(seed).normal(size=self._dim)
+            out.append(v / np.linalg.norm(v))
+        return np.asarray(out, np.float32)

@@ -1,0 +1,102 @@
+"""Reward-Zero potentials and shaping against hand-computed values."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rzjax.reward import (
+    RewardZeroConfig,
+    activation,
+    clip_direct_potential,
+    combine_rewards,
+    completion_reward,
+    ensemble_embedding,
+    vlmrm_potential,
+)
+from rzjax.reward.shaping import hold, is_invocation_step
+
+
+def test_completion_reward_difference_mode():
+    r, act = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="difference")
+    # sigma(10 * 0.1) = 0.7310586; R = 0.2 + 0.1 * 0.7310586 * 1.2
+    np.testing.assert_allclose(act, [0.7310586], rtol=1e-6)
+    np.testing.assert_allclose(r, [0.28772703], rtol=1e-6)
+
+
+def test_completion_reward_potential_mode():
+    r, _ = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="potential")
+    np.testing.assert_allclose(r, [0.88772703], rtol=1e-6)
+
+
+def test_progress_term_is_clipped_at_zero():
+    # Phi fell: max(0, dPhi) = 0, so the bonus is beta * sigma(10 * (0.5 - 0.7)) * 1.
+    r, act = completion_reward(jnp.array([0.5]), jnp.array([0.9]), r_base="difference")
+    np.testing.assert_allclose(act, [0.11920292], rtol=1e-6)
+    np.testing.assert_allclose(r, [-0.4 + 0.1 * 0.11920292], rtol=1e-6)
+
+
+def test_custom_beta_tau_k():
+    r, act = completion_reward(0.5, 0.5, r_base="potential", beta=0.5, tau=0.5, k=3.0)
+    np.testing.assert_allclose(act, 0.5)
+    np.testing.assert_allclose(r, 0.5 + 0.5 * 0.5)
+
+
+def test_activation_matches_sigmoid():
+    phi = jnp.linspace(-1, 1, 7)
+    np.testing.assert_allclose(activation(phi), 1 / (1 + np.exp(-10 * (np.asarray(phi) - 0.7))),
+                               rtol=1e-6)
+
+
+def test_combine_modes():
+    np.testing.assert_allclose(combine_rewards(jnp.array([1.0]), jnp.array([0.5]), weight=2.0),
+                               [2.0])
+    np.testing.assert_allclose(combine_rewards(jnp.array([1.0]), jnp.array([0.5]), mode="zero"),
+                               [0.5])
+    with pytest.raises(ValueError, match="mode"):
+        combine_rewards(1.0, 1.0, mode="bogus")
+
+
+def test_interval_holding_helpers():
+    steps = jnp.arange(1, 8)
+    np.testing.assert_array_equal(is_invocation_step(steps, 3),
+                                  [False, False, True, False, False, True, False])
+    np.testing.assert_allclose(hold(jnp.array([1.0, 2.0]), jnp.array([5.0, 6.0]),
+                                    jnp.array(False)), [5.0, 6.0])
+
+
+def test_clip_direct_potential():
+    img = jnp.array([[1.0, 0.0]])
+    goal = jnp.array([0.6, 0.8])
+    s0 = jnp.array([[0.0, 1.0]])
+    np.testing.assert_allclose(clip_direct_potential(img, goal, s0, 0.7), [0.42], rtol=1e-6)
+    # at s0 itself: 0.7 * cos(s0, g) - 0.3
+    np.testing.assert_allclose(clip_direct_potential(s0, goal, s0, 0.7), [0.7 * 0.8 - 0.3],
+                               rtol=1e-6)
+    # alpha = 1 is plain goal similarity
+    np.testing.assert_allclose(clip_direct_potential(img, goal, s0, 1.0), [0.6], rtol=1e-6)
+
+
+def test_vlmrm_projection():
+    x = jnp.array([[1.0, 0.0, 0.0]])
+    g = jnp.array([[0.0, 1.0, 0.0]])
+    b = jnp.array([[0.0, 0.0, 1.0]])
+    # alpha = 1: only the goal-baseline direction: proj = [0, -0.5, 0.5], R = 1 - 0.25
+    np.testing.assert_allclose(vlmrm_potential(x, g, b, 1.0), [0.75], rtol=1e-6)
+    # alpha = 0 with one prompt: plain cosine
+    x2 = jnp.array([[0.6, 0.8, 0.0]])
+    np.testing.assert_allclose(vlmrm_potential(x2, g, b, 0.0), [0.8], rtol=1e-6)
+
+
+def test_prompt_ensemble_is_renormalised_mean():
+    e = ensemble_embedding(jnp.array([[1.0, 0.0], [0.0, 2.0]]))
+    np.testing.assert_allclose(e, [2**-0.5, 2**-0.5], rtol=1e-6)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="interval"):
+        RewardZeroConfig(interval=0)
+    with pytest.raises(ValueError, match="baseline"):
+        RewardZeroConfig(potential="vlmrm")
+    with pytest.raises(ValueError, match="potential"):
+        RewardZeroConfig(potential="nope")
+    assert RewardZeroConfig().beta == 0.1 and RewardZeroConfig().tau == 0.7
