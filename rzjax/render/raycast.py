@@ -125,17 +125,18 @@ def decode_key(scene, key):
     """(t, prim) from hit keys: t truncated to 23 - id_bits mantissa bits, prim -1 = no hit."""
     mask = (1 << id_bits(scene)) - 1
     t = jax.lax.bitcast_convert_type(key & ~mask, jnp.float32)
-    prim = key & mask
-    return t, jnp.where(prim == mask, -1, prim)
+    low = key & mask
+    return t, jnp.where(low == mask, -1, mask - 1 - low)
 
 
 def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
     """Nearest-hit keys int32[H, W] of camera rays through slopes u[1, W] / v[H, 1].
 
     A key is the bit pattern of the (positive) hit distance t with its low mantissa bits
-    replaced by the primitive id, so the running nearest hit is one integer `minimum` per
-    primitive and a single output array (one fused kernel). Primitive ids index analytic geoms
-    0..A-1, then triangles A..A+T-1; the all-ones id means no hit before the far clip.
+    replaced by (mask - 1 - primitive id), so the running nearest hit is one integer `minimum`
+    per primitive and a single output array (one fused kernel); exact ties go to the higher id,
+    like OpenGL's later-drawn geom in MuJoCo. Primitive ids index analytic geoms 0..A-1, then
+    triangles A..A+T-1; the all-ones low bits (mask) mean no hit before the far clip.
     `xpos`/`xmat` are the visible geoms' poses. Decode with `decode_key`.
     """
     n = _analytic_count(scene)
@@ -150,9 +151,9 @@ def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
     shape = jnp.broadcast_shapes(u.shape, v.shape)
 
     def key_of(t, i):
-        return (jax.lax.bitcast_convert_type(t, jnp.int32) & ~mask) | i
+        return (jax.lax.bitcast_convert_type(t, jnp.int32) & ~mask) | (mask - 1 - i)
 
-    best = jnp.full(shape, key_of(t_far, mask), jnp.int32)
+    best = jnp.full(shape, key_of(t_far, -1), jnp.int32)
 
     if n:
         rot_t = jnp.swapaxes(xmat[:n], 1, 2)  # world -> local

@@ -86,7 +86,11 @@ def _render_one(scene, frame, camera, fovy, height, width, options, depth, segme
 @functools.partial(jax.jit, static_argnames=_STATIC)
 def _render_many(scene, frame, camera, fovy, height, width, options, depth, segmentation):
     fn = functools.partial(
-        _render_frame, height=height, width=width, options=options, depth=depth,
+        _render_frame,
+        height=height,
+        width=width,
+        options=options,
+        depth=depth,
         segmentation=segmentation,
     )
     return jax.vmap(fn, in_axes=(None, 0, None, None))(scene, frame, camera, fovy)
@@ -106,8 +110,15 @@ def _prepare(scene, data, camera, height, width, options):
 
 
 def render(
-    scene: Scene, data, camera, height: int, width: int, options: RenderOptions = RenderOptions(),
-    *, depth: bool = False, segmentation: bool = False,
+    scene: Scene,
+    data,
+    camera,
+    height: int,
+    width: int,
+    options: RenderOptions = RenderOptions(),
+    *,
+    depth: bool = False,
+    segmentation: bool = False,
 ):
     """Render one frame of `data` (an mjx.Data or mujoco.MjData) from `camera` (MJCF camera
     name or id, or a `Camera`): uint8[H, W, 3], or a `RenderOutput` when depth/segmentation."""
@@ -116,8 +127,15 @@ def render(
 
 
 def render_batch(
-    scene: Scene, data, camera, height: int, width: int, options: RenderOptions = RenderOptions(),
-    *, depth: bool = False, segmentation: bool = False,
+    scene: Scene,
+    data,
+    camera,
+    height: int,
+    width: int,
+    options: RenderOptions = RenderOptions(),
+    *,
+    depth: bool = False,
+    segmentation: bool = False,
 ):
     """`render` for data with a leading env axis: uint8[N, H, W, 3] (or a batched RenderOutput).
     A `Camera` is shared by all envs; an MJCF camera is read from each env's data."""

@@ -162,8 +162,10 @@ def _mesh_triangles(m: mujoco.MjModel, geoms: list[int], budget: int):
 def _lights(m: mujoco.MjModel):
     active = [i for i in range(m.nlight) if m.light_active[i]]
     types = tuple(int(m.light_type[i]) for i in active)
-    if any(t not in (_LIGHT_DIRECTIONAL, _LIGHT_SPOT, int(mujoco.mjtLightType.mjLIGHT_POINT))
-           for t in types):
+    if any(
+        t not in (_LIGHT_DIRECTIONAL, _LIGHT_SPOT, int(mujoco.mjtLightType.mjLIGHT_POINT))
+        for t in types
+    ):
         raise NotImplementedError("image lights are not supported by the renderer")
     casting = [k for k, i in enumerate(active) if m.light_castshadow[i]]
     shadow = casting[0] if casting else -1

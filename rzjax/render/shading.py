@@ -155,8 +155,12 @@ def shade(scene, options, xpos, xmat, lights, cam_pos, cam_rot, u, v, t, prim):
                 blocked = raycast.materialize(cast, t[0, 0], scene, xpos, xmat, o, d)
             gain = jnp.where(blocked[..., None], 0.0, gain)
         colour = add_light(
-            colour, to_light, scene.light_ambient[k], scene.light_diffuse[k],
-            scene.light_specular[k], gain,
+            colour,
+            to_light,
+            scene.light_ambient[k],
+            scene.light_diffuse[k],
+            scene.light_specular[k],
+            gain,
         )
     if options.headlight == "on" or (options.headlight == "auto" and not scene.light_types):
         to_cam = jnp.broadcast_to(cam_rot[:, 2], point.shape)
@@ -165,4 +169,3 @@ def shade(scene, options, xpos, xmat, lights, cam_pos, cam_rot, u, v, t, prim):
 
     background = jnp.asarray(options.background, jnp.float32)
     return jnp.where(hit[..., None], jnp.clip(colour, 0.0, 1.0), background)
-

@@ -8,8 +8,10 @@ import numpy as np
 
 
 def _as_frames(frames) -> np.ndarray:
-    arr = np.asarray(frames) if not isinstance(frames, list | tuple) else np.stack(
-        [np.asarray(f) for f in frames]
+    arr = (
+        np.asarray(frames)
+        if not isinstance(frames, list | tuple)
+        else np.stack([np.asarray(f) for f in frames])
     )
     if arr.ndim != 4 or arr.shape[-1] != 3 or arr.shape[0] == 0:
         raise ValueError(
