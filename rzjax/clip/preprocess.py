@@ -2,7 +2,7 @@
 
 Matches OpenAI's `_transform` / transformers' `CLIPImageProcessor` (PIL bicubic with
 antialiasing): the resize is done as two separable passes (width first, then height, like PIL),
-and for uint8 input the intermediate and the result are rounded and clamped to 0..255 as PIL does.
+each clamped to the 0..255 range as PIL does; for uint8 input each pass is also rounded.
 The centre crop uses transformers' `(size - crop) // 2` offset and is folded into the resampling
 translation, so only the cropped pixels are computed.
 """
@@ -35,8 +35,8 @@ def _resample_axis(x, axis: int, new_len: int, offset: int, out_len: int, as_uin
         jnp.array([-float(offset)], jnp.float32), method="cubic", antialias=True,
     )
     if as_uint8:  # PIL resamples 8-bit images pass by pass with round-half-up and clamp
-        return jnp.clip(jnp.floor(y + 0.5), 0.0, 255.0)
-    return y
+        y = jnp.floor(y + 0.5)
+    return jnp.clip(y, 0.0, 255.0)
 
 
 def preprocess(frames, config: CLIPConfig):
@@ -65,8 +65,6 @@ def preprocess(frames, config: CLIPConfig):
         nh, nw = resize_shape(h, w, s)
         x = _resample_axis(x, 2, nw, (nw - s) // 2, s, as_uint8)
         x = _resample_axis(x, 1, nh, (nh - s) // 2, s, as_uint8)
-        if not as_uint8:
-            x = jnp.clip(x, 0.0, 255.0)
     mean = np.asarray(CLIP_MEAN, np.float32) * 255.0
     inv_std = 1.0 / (np.asarray(CLIP_STD, np.float32) * 255.0)
     return (x - mean) * inv_std

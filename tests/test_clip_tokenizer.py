@@ -1,0 +1,113 @@
+"""CLIP tokenizer: parity with transformers' CLIPTokenizer and with an independent OpenAI-style BPE."""
+
+import html
+
+import numpy as np
+import pytest
+
+from rzjax.clip.tokenizer import (
+    EOT_ID,
+    SOT_ID,
+    Tokenizer,
+    byte_unicode_table,
+    find_bpe_gz,
+    vocab_from_bpe_gz,
+    write_vocab_files,
+)
+
+pytestmark = pytest.mark.skipif(
+    find_bpe_gz() is None, reason="open-clip-torch (ships the CLIP vocabulary) is not installed")
+
+# Text that OpenAI's cleanup (ftfy, html.unescape) leaves unchanged: transformers must agree.
+PLAIN = [
+    "a photo of a cat",
+    "A Red CUBE on top of the Green one.",
+    "push the cube to the goal!!! (quickly)",
+    "You should've done this; they're here, I'm sure it's what we'd do & they'll see.",
+    "robot #3 picked 42 apples at 10:45 on 2024-01-02, cost $12.50",
+    "   extra    whitespace\tand\nnewlines   ",
+    "Café naïve résumé — Zürich, 東京, Москва, 😀 emoji",
+    "hyphen-ated words/slashes_and_underscores...",
+    "",
+]
+# Text that the cleanup changes (curly quotes, HTML entities, mojibake).
+CLEANED = ["don’t stop", "tom &amp; jerry", "â€œquotedâ€\x9d text", "“smart” quotes"]
+
+
+@pytest.fixture(scope="module")
+def vocab():
+    return vocab_from_bpe_gz(find_bpe_gz())
+
+
+@pytest.fixture(scope="module")
+def tok():
+    return Tokenizer.from_bpe_gz()
+
+
+def _reference_bpe(text, vocab, merges):
+    """Straightforward OpenAI-style tokenizer (ftfy, unescape, regex split, greedy BPE ranks)."""
+    import ftfy
+    import regex
+
+    ranks = {tuple(m): i for i, m in enumerate(merges)}
+    table = byte_unicode_table()
+    text = " ".join(html.unescape(html.unescape(ftfy.fix_text(text))).split()).lower()
+    pattern = (r"<\|startoftext\|>|<\|endoftext\|>|'s|'t|'re|'ve|'m|'ll|'d|[\p{L}]+|[\p{N}]|"
+               r"[^\s\p{L}\p{N}]+")
+    ids = []
+    for piece in regex.findall(pattern, text, regex.IGNORECASE):
+        chars = [table[b] for b in piece.encode("utf-8")]
+        word = chars[:-1] + [chars[-1] + "</w>"]
+        while len(word) > 1:
+            pairs = [(ranks.get((a, b), 1 << 30), i) for i, (a, b) in enumerate(zip(word, word[1:]))]
+            rank, i = min(pairs)
+            if rank == 1 << 30:
+                break
+            word = word[:i] + [word[i] + word[i + 1]] + word[i + 2:]
+        ids += [vocab[w] for w in word]
+    return ids
+
+
+def test_matches_transformers(tok, vocab, tmp_path):
+    pytest.importorskip("transformers")
+    from transformers import CLIPTokenizer
+
+    write_vocab_files(*vocab, str(tmp_path))
+    hf = CLIPTokenizer(vocab=str(tmp_path / "vocab.json"), merges=str(tmp_path / "merges.txt"))
+    ref = hf(PLAIN, padding="max_length", max_length=77, truncation=True)["input_ids"]
+    ours = tok(PLAIN)
+    assert ours.dtype == np.int32 and ours.shape == (len(PLAIN), 77)
+    for row, r in zip(ours, ref, strict=True):
+        n = r.index(EOT_ID) + 1  # transformers pads with EOT, OpenAI with 0
+        assert row[:n].tolist() == r[:n]
+        assert not row[n:].any()
+
+
+def test_matches_reference_bpe_including_cleanup(tok, vocab):
+    for text in PLAIN + CLEANED:
+        assert tok.encode(text) == _reference_bpe(text, *vocab), text
+    assert tok.encode("don’t stop") == tok.encode("don't stop")
+    assert tok.encode("tom &amp; jerry") == tok.encode("tom & jerry")
+
+
+def test_known_ids_and_truncation(tok):
+    out = tok(["a photo of a cat", "word " * 100])
+    assert out[0, :7].tolist() == [SOT_ID, 320, 1125, 539, 320, 2368, EOT_ID]
+    assert not out[0, 7:].any()
+    assert out[1, 0] == SOT_ID and out[1, -1] == EOT_ID and (out[1, 1:-1] != 0).all()
+    assert tok("single string").shape == (1, 77)
+    with pytest.raises(TypeError, match="str"):
+        tok([3])
+
+
+def test_other_vocabulary_sources(tok, vocab, tmp_path):
+    write_vocab_files(*vocab, str(tmp_path))
+    from_files = Tokenizer.from_dir(str(tmp_path))
+    tok.save(str(tmp_path / "saved.json"))
+    from_json = Tokenizer.from_tokenizer_json(str(tmp_path / "saved.json"))
+    for other in (from_files, from_json):
+        np.testing.assert_array_equal(other(PLAIN + CLEANED), tok(PLAIN + CLEANED))
+    short = Tokenizer.from_bpe_gz(context_length=8)(["one two three four five six seven"])
+    assert short.shape == (1, 8) and short[0, -1] == EOT_ID
+    fallback = Tokenizer.bytes_only()(["ab"])
+    assert fallback[0, :4].tolist() == [SOT_ID, 64, 256 + 65, EOT_ID]  # 'a', 'b</w>'
