@@ -3,8 +3,9 @@
 ManiSkill ``quadruped_reach.py`` / ``anymal_c.py`` (maniskill_tasks.md section 6):
 
 * Scene: flat checker ground at z = 0, ManiSkill's lights (ambient 0.3, directional lights
-  along (1, 1, -1) and (0, 0, -1)), a visual-only green goal sphere (r 0.2 m, on a mocap body)
-  at goal_x ~ U(2, 3), goal_y ~ U(-1, 1), z = 0.
+  along (1, 1, -1) and (0, 0, -1); their diffuse intensity is halved to 0.5 because MuJoCo-style
+  shading without tone mapping saturates the light-grey floor to white), a visual-only green
+  goal sphere (r 0.2 m, on a mocap body) at goal_x ~ U(2, 3), goal_y ~ U(-1, 1), z = 0.
 * Robot: ANYmal C (``tasks/anymal.py``) in the "standing" keyframe at base height 0.545 m,
   identity orientation, zero velocity, no noise.
 * Action: 12-D in [-1, 1], ``pd_joint_delta_pos``: target = *measured* qpos + 0.225 a (rad),
@@ -54,12 +55,20 @@ from mujoco import mjx
 from rzjax.tasks import anymal, scene
 from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
 
-__all__ = ["AnymalReach", "AnymalReachConfig", "REWARD_TERMS", "lowest_point"]
+__all__ = [
+    "REWARD_TERMS",
+    "AnymalReach",
+    "AnymalReachConfig",
+    "camera_sees",
+    "lowest_point",
+    "sample_goal",
+]
 
 REWARD_TERMS = ("reach", "lin_vel_z", "ang_vel_xy", "knee_contact", "qpos")
 REWARD_MODES = ("normalized_dense", "dense", "sparse")
 GOAL_RGBA = (0.12, 0.75, 0.2, 1.0)
 DENSE_MAX = 3.0
+LIGHT_SCALE = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +96,14 @@ class AnymalReachConfig(TaskConfig):
                 raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
         if self.n_substeps < 1 or abs(self.n_substeps * self.sim_dt - self.ctrl_dt) > 1e-9:
             raise ValueError(f"ctrl_dt {self.ctrl_dt} must be a multiple of sim_dt {self.sim_dt}")
+
+
+def sample_goal(rng: jax.Array, config: AnymalReachConfig) -> jax.Array:
+    """Goal xy ~ U(goal_x_range) x U(goal_y_range) (ManiSkill: x 2.5 +- 0.5, y +- 1)."""
+    kx, ky = jax.random.split(rng)
+    gx = jax.random.uniform(kx, (), minval=config.goal_x_range[0], maxval=config.goal_x_range[1])
+    gy = jax.random.uniform(ky, (), minval=config.goal_y_range[0], maxval=config.goal_y_range[1])
+    return jnp.stack([gx, gy])
 
 
 def lowest_point(data: mjx.Data, geom_ids: jax.Array, types: np.ndarray, sizes: jax.Array):
@@ -142,6 +159,8 @@ class AnymalReach(MjxTask):
             spec, sim_dt=c.sim_dt, iterations=c.solver_iterations, ls_iterations=c.ls_iterations
         )
         scene.add_table_scene(spec, table=False)
+        for light in spec.lights:  # two unit suns + 0.3 ambient saturate the light floor
+            light.diffuse = tuple(LIGHT_SCALE * np.asarray(light.diffuse))
         ground = spec.geom("ground")
         ground.contype, ground.conaffinity = 0, 1  # feet are contype 1 / conaffinity 0
         ground.friction = (0.3, 0.005, 0.0001)
@@ -171,14 +190,10 @@ class AnymalReach(MjxTask):
 
     def reset(self, rng: jax.Array) -> State:
         """Standing keyframe (no noise) and a goal drawn from ManiSkill's ranges."""
-        c: AnymalReachConfig = self._config
         rng = jnp.asarray(rng)
         if rng.shape != (2,):
             raise ValueError(f"reset expects one PRNG key of shape (2,), got {rng.shape}")
-        kx, ky = jax.random.split(rng)
-        gx = jax.random.uniform(kx, (), minval=c.goal_x_range[0], maxval=c.goal_x_range[1])
-        gy = jax.random.uniform(ky, (), minval=c.goal_y_range[0], maxval=c.goal_y_range[1])
-        data = self.initial_data(jnp.stack([gx, gy]))
+        data = self.initial_data(sample_goal(rng, self._config))
         t = self.terms(data)
         info = {"initial_distance": t["distance"]}
         metrics = {"nan": jnp.float32(0.0)}
@@ -227,10 +242,16 @@ class AnymalReach(MjxTask):
         quat = data.qpos[3:7] / jnp.linalg.norm(data.qpos[3:7])
         return data.qvel[0:3], bm.rotate(data.qvel[3:6], quat)
 
+    def lowest_points(self, data: mjx.Data, which: str) -> jax.Array:
+        """World z of the lowest point of each ``which`` ("base" or "knee") primitive."""
+        if which not in self._probe:
+            raise ValueError(f"which must be one of {sorted(self._probe)}, got {which!r}")
+        ids, types, sizes = self._probe[which]
+        return lowest_point(data, ids, types, sizes)
+
     def touching(self, data: mjx.Data, which: str) -> jax.Array:
         """Per-geom flags: the ``which`` ("base" or "knee") primitives are at the ground."""
-        ids, types, sizes = self._probe[which]
-        return lowest_point(data, ids, types, sizes) < self._config.contact_height
+        return self.lowest_points(data, which) < self._config.contact_height
 
     def terms(self, data: mjx.Data) -> dict[str, jax.Array]:
         """Distance, success, fail, weighted reward terms and the dense reward of ``data``."""
