@@ -4,19 +4,20 @@ import json
 import os
 import shutil
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from clip_fixtures import hf_reference, hf_state_dict, hf_to_openai_names, random_hf_model
 from clip_fixtures import random_tokens as make_tokens
 
-import rzjax.clip as C
+import rzjax.clip as clip
 from rzjax.clip import convert as convert_mod
 from rzjax.clip import hub
 from rzjax.clip.checkpoint import CheckpointError, state_dict_to_params
 
 pytest.importorskip("transformers")
-CFG = C.get_config("tiny")
+CFG = clip.get_config("tiny")
 
 
 @pytest.fixture(scope="module")
@@ -33,11 +34,11 @@ def reference(hf_model):
 
 def _assert_matches(loaded, reference):
     px, tok, (ref_img, ref_txt, ref_logits) = reference
-    img = C.encode_image(loaded.params, jnp.asarray(px), loaded.config)
-    txt = C.encode_text(loaded.params, jnp.asarray(tok), loaded.config)
+    img = clip.encode_image(loaded.params, jnp.asarray(px), loaded.config)
+    txt = clip.encode_text(loaded.params, jnp.asarray(tok), loaded.config)
     np.testing.assert_allclose(img, ref_img, atol=1e-4, rtol=0)
     np.testing.assert_allclose(txt, ref_txt, atol=1e-4, rtol=0)
-    np.testing.assert_allclose(C.logits(loaded.params, img, txt), ref_logits, atol=1e-4, rtol=0)
+    np.testing.assert_allclose(clip.logits(loaded.params, img, txt), ref_logits, atol=1e-4, rtol=0)
 
 
 def _write_openai_file(hf_model, path, mutate=None):
@@ -55,7 +56,7 @@ def test_save_pretrained_safetensors_roundtrip(hf_model, reference, tmp_path, ca
     assert (tmp_path / "hf" / "model.safetensors").exists()
     assert convert_mod.main([str(tmp_path / "hf"), "--out", str(tmp_path / "out")]) == 0
     assert "(hf names)" in capsys.readouterr().out
-    loaded = C.load_dir(str(tmp_path / "out"))
+    loaded = clip.load_dir(str(tmp_path / "out"))
     assert loaded.config.text_heads == CFG.text_heads  # read from config.json, not width // 64
     meta = json.loads((tmp_path / "out" / "config.json").read_text())
     assert meta["source"]["format"] == "hf"
@@ -74,14 +75,15 @@ def test_pytorch_bin_needs_opt_in(hf_model, reference, tmp_path):
     with pytest.raises(ValueError, match="pickle"):
         convert_mod.convert(str(bin_path), str(tmp_path / "out"))
     convert_mod.convert(str(tmp_path / "hf"), str(tmp_path / "out"), allow_pickle=True)
-    _assert_matches(C.load_dir(str(tmp_path / "out")), reference)
+    _assert_matches(clip.load_dir(str(tmp_path / "out")), reference)
 
 
 def test_openai_names_roundtrip(hf_model, reference, tmp_path):
     path = _write_openai_file(hf_model, str(tmp_path / "open_clip_model.safetensors"))
     convert_mod.main([path, "--out", str(tmp_path / "out"), "--name", "tiny"])
-    loaded = C.load_dir(str(tmp_path / "out"))
-    assert json.loads((tmp_path / "out" / "config.json").read_text())["source"]["format"] == "openai"
+    loaded = clip.load_dir(str(tmp_path / "out"))
+    meta = json.loads((tmp_path / "out" / "config.json").read_text())
+    assert meta["source"]["format"] == "openai"
     assert not loaded.config.random_fixture
     _assert_matches(loaded, reference)
 
@@ -90,7 +92,7 @@ def test_openai_and_hf_give_identical_params(hf_model):
     sd = hf_state_dict(hf_model)
     a = state_dict_to_params(sd, CFG)
     b = state_dict_to_params(hf_to_openai_names(sd, CFG), CFG)
-    for x, y in zip(C.model.jax.tree_util.tree_leaves(a), C.model.jax.tree_util.tree_leaves(b),
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b),
                     strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -103,10 +105,12 @@ def test_checkpoint_errors_name_the_key(hf_model, tmp_path):
                                                r"\.c_fc\.bias \[256\]"):
         state_dict_to_params(missing, CFG)
     extra = {**sd, "visual.extra_head.weight": np.zeros((3, 4), np.float32)}
-    with pytest.raises(CheckpointError, match=r"unexpected keys: visual\.extra_head\.weight \[3, 4\]"):
+    with pytest.raises(CheckpointError,
+                       match=r"unexpected keys: visual\.extra_head\.weight \[3, 4\]"):
         state_dict_to_params(extra, CFG)
     bad = {**sd, "visual.proj": np.zeros((64, 16), np.float32)}
-    with pytest.raises(CheckpointError, match=r"visual\.proj has shape \[64, 16\], expected \[64, 32\]"):
+    with pytest.raises(CheckpointError,
+                       match=r"visual\.proj has shape \[64, 16\], expected \[64, 32\]"):
         state_dict_to_params(bad, CFG)
     with pytest.raises(CheckpointError, match="unrecognised CLIP checkpoint"):
         state_dict_to_params({"foo": np.zeros(1)}, CFG)
@@ -140,7 +144,7 @@ def test_load_downloads_converts_and_caches(hf_model, reference, tmp_path, monke
     # A tiny architecture registered as a hub source, so that no 600 MB file is written.
     monkeypatch.setitem(hub.DEFAULT_SOURCES, "tiny", "someone/tiny-openai")
     monkeypatch.setenv("RZJAX_CACHE_DIR", str(tmp_path / "cache"))
-    loaded = C.load("tiny")
+    loaded = clip.load("tiny")
     assert calls[0] == ("someone/tiny-openai", "open_clip_model.safetensors", None)
     target = tmp_path / "cache" / "clip" / "tiny--someone--tiny-openai--main--open_clip_model"
     assert (target / "params.safetensors").exists()
@@ -148,7 +152,7 @@ def test_load_downloads_converts_and_caches(hf_model, reference, tmp_path, monke
     assert loaded.tokenizer(["a photo"]).shape == (1, 77)
     calls.clear()
     assert not loaded.config.random_fixture and loaded.config.name == "tiny"
-    again = C.load("tiny")  # cached: no download
+    again = clip.load("tiny")  # cached: no download
     assert calls == []
     _assert_matches(again, reference)
 
@@ -160,25 +164,26 @@ def test_load_offline_error_names_the_command(tmp_path, monkeypatch):
         raise OSError("We couldn't connect to 'https://huggingface.co'")
 
     monkeypatch.setattr(huggingface_hub, "hf_hub_download", offline)
-    with pytest.raises(C.WeightsUnavailableError) as err:
-        C.load("ViT-B-16", cache_dir=str(tmp_path), revision="refs/pr/3")
+    with pytest.raises(clip.WeightsUnavailableError) as err:
+        clip.load("ViT-B-16", cache_dir=str(tmp_path), revision="refs/pr/3")
     msg = str(err.value)
     assert "python -m rzjax.clip.convert hf://timm/vit_base_patch16_clip_224.openai" in msg
     assert "--revision refs/pr/3" in msg and "--name ViT-B-16" in msg
-    target = tmp_path / "ViT-B-16--timm--vit_base_patch16_clip_224.openai--refs_pr_3--open_clip_model"
+    target = tmp_path / ("ViT-B-16--timm--vit_base_patch16_clip_224.openai--refs_pr_3"
+                         "--open_clip_model")
     assert str(target) in msg and "couldn't connect" in msg
     with pytest.raises(ValueError, match="tiny_random"):
-        C.load("tiny")
+        clip.load("tiny")
     with pytest.raises(ValueError, match="valid names"):
-        C.load("ViT-Q-99")
+        clip.load("ViT-Q-99")
 
 
 def test_cache_root_default(monkeypatch):
     monkeypatch.delenv("RZJAX_CACHE_DIR", raising=False)
-    assert C.cache_root() == os.path.join(os.path.expanduser("~"), ".cache", "rzjax", "clip")
+    assert clip.cache_root() == os.path.join(os.path.expanduser("~"), ".cache", "rzjax", "clip")
     monkeypatch.setenv("RZJAX_CACHE_DIR", "/x")
-    assert C.cache_root() == "/x/clip"
-    assert C.cache_root("/y") == "/y"
+    assert clip.cache_root() == "/x/clip"
+    assert clip.cache_root("/y") == "/y"
 
 
 def test_load_dir_rejects_corrupt_file(hf_model, tmp_path):
@@ -191,7 +196,7 @@ def test_load_dir_rejects_corrupt_file(hf_model, tmp_path):
     flat["visual.proj"] = np.zeros((2, 2), np.float32)
     save_file(flat, os.path.join(out, "params.safetensors"))
     with pytest.raises(ValueError, match=r"visual\.proj has shape \[2, 2\]"):
-        C.load_dir(out)
+        clip.load_dir(out)
     shutil.rmtree(out)
     with pytest.raises(FileNotFoundError, match="no converted"):
-        C.load_dir(out)
+        clip.load_dir(out)

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from clip_fixtures import hf_reference, hf_state_dict, random_hf_model, random_tokens
 
-import rzjax.clip as C
+import rzjax.clip as clip
 from rzjax.clip.checkpoint import state_dict_to_params
 
 pytest.importorskip("transformers")
 
 
 def _ours(params, cfg, px, tok, dtype, **kw):
-    img = jax.jit(lambda p, x: C.encode_image(p, x, cfg, dtype, **kw))(params, px)
-    txt = jax.jit(lambda p, t: C.encode_text(p, t, cfg, dtype, **kw))(params, tok)
-    return np.asarray(img), np.asarray(txt), np.asarray(C.logits(params, img, txt))
+    img = jax.jit(lambda p, x: clip.encode_image(p, x, cfg, dtype, **kw))(params, px)
+    txt = jax.jit(lambda p, t: clip.encode_text(p, t, cfg, dtype, **kw))(params, tok)
+    return np.asarray(img), np.asarray(txt), np.asarray(clip.logits(params, img, txt))
 
 
 def _check_parity(model, cfg, n_img=3, n_txt=4):
@@ -39,7 +39,7 @@ def _check_parity(model, cfg, n_img=3, n_txt=4):
 
 @pytest.fixture(scope="module")
 def tiny_hf():
-    cfg = C.get_config("tiny")
+    cfg = clip.get_config("tiny")
     return cfg, random_hf_model(cfg, seed=0)
 
 
@@ -49,78 +49,78 @@ def test_parity_tiny(tiny_hf):
 
 
 def test_parity_tiny_gelu():
-    cfg = C.get_config("tiny", activation="gelu")
+    cfg = clip.get_config("tiny", activation="gelu")
     _check_parity(random_hf_model(cfg, seed=3), cfg, n_img=2, n_txt=2)
 
 
 @pytest.mark.slow
 def test_parity_vit_b32():
     """Full ViT-B/32 architecture (random weights, built once)."""
-    cfg = C.get_config("ViT-B-32")
+    cfg = clip.get_config("ViT-B-32")
     _check_parity(random_hf_model(cfg, seed=0), cfg, n_img=2, n_txt=2)
 
 
 def test_unrolled_and_scanned_agree():
-    cfg = C.get_config("tiny")
-    params = C.init_params(cfg, jax.random.PRNGKey(0))
+    cfg = clip.get_config("tiny")
+    params = clip.init_params(cfg, jax.random.PRNGKey(0))
     px = jax.random.normal(jax.random.PRNGKey(1), (2, 32, 32, 3))
-    a = C.encode_image(params, px, cfg)
-    b = C.encode_image(params, px, cfg, unroll=True)
+    a = clip.encode_image(params, px, cfg)
+    b = clip.encode_image(params, px, cfg, unroll=True)
     np.testing.assert_allclose(a, b, atol=1e-6)
 
 
 def test_jit_vmap_and_norms():
-    loaded = C.tiny_random(seed=1)
+    loaded = clip.tiny_random(seed=1)
     params, cfg, tok = loaded
     frames = jax.random.randint(jax.random.PRNGKey(0), (3, 2, 40, 48, 3), 0, 256).astype(jnp.uint8)
-    per_batch = jax.jit(jax.vmap(lambda f: C.embed_frames(params, f, cfg)))(frames)
-    flat = C.embed_frames(params, frames.reshape(6, 40, 48, 3), cfg)
+    per_batch = jax.jit(jax.vmap(lambda f: clip.embed_frames(params, f, cfg)))(frames)
+    flat = clip.embed_frames(params, frames.reshape(6, 40, 48, 3), cfg)
     assert per_batch.shape == (3, 2, cfg.embed_dim) and per_batch.dtype == jnp.float32
     np.testing.assert_allclose(per_batch.reshape(6, -1), flat, atol=1e-5)
     np.testing.assert_allclose(np.linalg.norm(flat, axis=-1), 1.0, atol=1e-5)
     ids = jnp.asarray(tok(["a photo of a cat", "a dog"]))
-    txt = jax.jit(jax.vmap(lambda t: C.encode_text(params, t[None], cfg)[0]))(ids)
-    np.testing.assert_allclose(txt, C.encode_text(params, ids, cfg), atol=1e-5)
-    lg = C.logits(params, flat, txt)
+    txt = jax.jit(jax.vmap(lambda t: clip.encode_text(params, t[None], cfg)[0]))(ids)
+    np.testing.assert_allclose(txt, clip.encode_text(params, ids, cfg), atol=1e-5)
+    lg = clip.logits(params, flat, txt)
     assert lg.shape == (6, 2)
     np.testing.assert_allclose(lg, np.exp(params["logit_scale"]) * flat @ txt.T, atol=1e-4)
 
 
 def test_bad_inputs():
-    params, cfg, _ = C.tiny_random()
+    params, cfg, _ = clip.tiny_random()
     with pytest.raises(ValueError, match=r"\[B, 32, 32, 3\].*\(2, 16, 16, 3\)"):
-        C.encode_image(params, jnp.zeros((2, 16, 16, 3)), cfg)
+        clip.encode_image(params, jnp.zeros((2, 16, 16, 3)), cfg)
     with pytest.raises(ValueError, match="NHWC"):
-        C.encode_image(params, jnp.zeros((2, 3, 32, 32)), cfg)
+        clip.encode_image(params, jnp.zeros((2, 3, 32, 32)), cfg)
     with pytest.raises(TypeError, match="uint8.*preprocess"):
-        C.encode_image(params, jnp.zeros((2, 32, 32, 3), jnp.uint8), cfg)
+        clip.encode_image(params, jnp.zeros((2, 32, 32, 3), jnp.uint8), cfg)
     with pytest.raises(ValueError, match=r"\[N, 77\]"):
-        C.encode_text(params, jnp.zeros((2, 70), jnp.int32), cfg)
+        clip.encode_text(params, jnp.zeros((2, 70), jnp.int32), cfg)
     with pytest.raises(TypeError, match="integer"):
-        C.encode_text(params, jnp.zeros((2, 77)), cfg)
+        clip.encode_text(params, jnp.zeros((2, 77)), cfg)
     with pytest.raises(ValueError, match="attention impl"):
-        C.encode_image(params, jnp.zeros((1, 32, 32, 3)), cfg, attention="flash")
+        clip.encode_image(params, jnp.zeros((1, 32, 32, 3)), cfg, attention="flash")
     with pytest.raises(ValueError, match=r"valid names: \['ViT-B-32', 'ViT-B-16', 'ViT-L-14'"):
-        C.get_config("ViT-H-14")
+        clip.get_config("ViT-H-14")
     with pytest.raises(ValueError, match="activation"):
-        C.get_config("tiny", activation="relu")
+        clip.get_config("tiny", activation="relu")
 
 
 def test_configs_and_labels():
-    b32, b16, l14 = (C.get_config(n) for n in ("ViT-B-32", "ViT-B-16", "ViT-L-14"))
+    b32, b16, l14 = (clip.get_config(n) for n in ("ViT-B-32", "ViT-B-16", "ViT-L-14"))
     assert (b32.vision_tokens, b16.vision_tokens, l14.vision_tokens) == (50, 197, 257)
-    assert round(C.image_flops(b32) / 1e9, 2) == 8.82
-    assert round(C.image_flops(b16) / 1e9, 2) == 35.13
-    assert round(C.image_flops(l14) / 1e9, 2) == 162.03
-    assert round(C.text_flops(b32) / 1e9, 2) == 5.96
-    shapes = jax.eval_shape(lambda: C.init_params(b32, jax.random.PRNGKey(0)))
+    assert round(clip.image_flops(b32) / 1e9, 2) == 8.82
+    assert round(clip.image_flops(b16) / 1e9, 2) == 35.13
+    assert round(clip.image_flops(l14) / 1e9, 2) == 162.03
+    assert round(clip.text_flops(b32) / 1e9, 2) == 5.96
+    shapes = jax.eval_shape(lambda: clip.init_params(b32, jax.random.PRNGKey(0)))
     n = sum(int(np.prod(x.shape)) for x in jax.tree_util.tree_leaves(shapes))
     assert round(n / 1e6, 2) == 151.28
-    tiny = C.tiny_random()
+    tiny = clip.tiny_random()
     assert tiny.config.random_fixture
-    assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in C.describe(tiny.config)
-    assert "RANDOM" not in C.describe(b32)
+    assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in clip.describe(tiny.config)
+    assert "RANDOM" not in clip.describe(b32)
     assert hash(b32) == hash(dataclasses.replace(b32))  # usable as a static jit argument
-    assert C.CLIPConfig.from_dict(b32.to_dict()) == b32
+    assert clip.CLIPConfig.from_dict(b32.to_dict()) == b32
     with pytest.raises(ValueError, match="unknown CLIPConfig keys"):
-        C.CLIPConfig.from_dict({**b32.to_dict(), "width": 1})
+        clip.CLIPConfig.from_dict({**b32.to_dict(), "width": 1})

@@ -1,4 +1,4 @@
-"""CLIP tokenizer: parity with transformers' CLIPTokenizer and with an independent OpenAI-style BPE."""
+"""CLIP tokenizer: parity with transformers' CLIPTokenizer and an independent OpenAI-style BPE."""
 
 import html
 
@@ -59,7 +59,8 @@ def _reference_bpe(text, vocab, merges):
         chars = [table[b] for b in piece.encode("utf-8")]
         word = chars[:-1] + [chars[-1] + "</w>"]
         while len(word) > 1:
-            pairs = [(ranks.get((a, b), 1 << 30), i) for i, (a, b) in enumerate(zip(word, word[1:]))]
+            pairs = [(ranks.get(pair, 1 << 30), i)
+                     for i, pair in enumerate(zip(word[:-1], word[1:], strict=True))]
             rank, i = min(pairs)
             if rank == 1 << 30:
                 break

@@ -1,0 +1,332 @@
+"""CLIP image-tower throughput: rzjax (JAX) vs transformers + PyTorch (eager, torch.compile).
+
+All rows use RANDOM WEIGHTS (same FLOPs as the real checkpoints) on pre-made pixel batches already
+on the device, so only the image tower is timed. A bf16 matmul roofline is measured in the same run
+and each row reports the fraction of it reached (fp32 rows: of the fp32 roofline).
+
+    python bench/clip_throughput.py                     # GPU: B/32 + B/16, batch 1/256/2048
+    python bench/clip_throughput.py --models ViT-B-32   # one model (merge with --merge)
+    python bench/clip_throughput.py --quick             # CPU smoke test, tiny sizes
+
+Writes results/clip_throughput/{results.csv,results.json} and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gc
+import json
+import os
+import platform
+import sys
+import time
+import traceback
+
+GOAL_IMG_S = 55_000  # ViT-B/32 bf16 batch 2048 on one H100
+FIELDS = ["impl", "variant", "model", "dtype", "batch", "img_per_s", "ms_per_batch", "tflops",
+          "roofline_frac", "compile_s", "weights", "device", "note"]
+
+
+def _parse():
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="tiny sizes, CPU smoke test")
+    ap.add_argument("--models", default="ViT-B-32,ViT-B-16")
+    ap.add_argument("--batches", default="1,256,2048")
+    ap.add_argument("--dtypes", default="bf16,fp32")
+    ap.add_argument("--no-torch", action="store_true", help="skip transformers + PyTorch rows")
+    ap.add_argument("--no-compile", action="store_true", help="skip torch.compile rows")
+    ap.add_argument("--no-variants", action="store_true",
+                    help="skip the rzjax implementation variants (unrolled, cuDNN attention)")
+    ap.add_argument("--min-time", type=float, default=1.0, help="seconds timed per row")
+    ap.add_argument("--time-budget", type=float, default=540.0,
+                    help="stop starting new rows after this many seconds (rows left are noted)")
+    ap.add_argument("--out", default="results/clip_throughput")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep rows of other models already in --out (for split runs)")
+    return ap.parse_args()
+
+
+def _time_calls(fn, min_time: float, sync):
+    """(seconds per call, calls): warm up, then time enough calls to fill `min_time`."""
+    sync(fn())
+    sync(fn())
+    t = time.perf_counter()
+    sync(fn())
+    one = max(time.perf_counter() - t, 1e-6)
+    n = int(min(max(min_time / one, 3), 500))
+    t = time.perf_counter()
+    out = None
+    for _ in range(n):
+        out = fn()
+    sync(out)
+    return (time.perf_counter() - t) / n, n
+
+
+def roofline(jax, jnp, n: int, dtype, min_time: float) -> float:
+    """Measured TFLOP/s of one big square matmul in `dtype` (fp32 at highest precision)."""
+    prec = jax.lax.Precision.HIGHEST if dtype == jnp.float32 else None
+    a = jax.random.normal(jax.random.PRNGKey(0), (n, n), dtype)
+    b = jax.random.normal(jax.random.PRNGKey(1), (n, n), dtype)
+    f = jax.jit(lambda x, y: jnp.dot(x, y, precision=prec))
+    sec, _ = _time_calls(lambda: f(a, b), min_time, lambda x: x.block_until_ready())
+    return 2 * n**3 / sec / 1e12
+
+
+class Bench:
+    """Runs rows, keeps results, honours the time budget."""
+
+    def __init__(self, args, device: str):
+        self.args, self.device, self.rows = args, device, []
+        self.t0 = time.perf_counter()
+        self.roof: dict[str, float] = {}
+
+    def over_budget(self) -> bool:
+        return time.perf_counter() - self.t0 > self.args.time_budget
+
+    def add(self, impl, variant, cfg, dtype, batch, fn_factory, sync, flops_per_img):
+        row = dict(impl=impl, variant=variant, model=cfg.name, dtype=dtype, batch=batch,
+                   img_per_s=None, ms_per_batch=None, tflops=None, roofline_frac=None,
+                   compile_s=None, weights="random", device=self.device, note="")
+        if self.over_budget():
+            row["note"] = "skipped: time budget"
+            self.rows.append(row)
+            return row
+        try:
+            t = time.perf_counter()
+            fn = fn_factory()
+            sync(fn())  # first call: compile (jit / torch.compile) + run
+            row["compile_s"] = round(time.perf_counter() - t, 2)
+            sec, n = _time_calls(fn, self.args.min_time, sync)
+            row["img_per_s"] = round(batch / sec, 1)
+            row["ms_per_batch"] = round(sec * 1e3, 3)
+            row["tflops"] = round(batch * flops_per_img / sec / 1e12, 2)
+            roof = self.roof.get(dtype)
+            if roof:
+                row["roofline_frac"] = round(row["tflops"] / roof, 3)
+            row["note"] = f"{n} timed calls"
+        except Exception as e:  # record and continue (e.g. torch.compile or cuDNN failures)
+            row["note"] = f"error: {type(e).__name__}: {str(e).splitlines()[0][:200]}"
+            traceback.print_exc(limit=2)
+        print(_fmt_row(row), flush=True)
+        self.rows.append(row)
+        gc.collect()
+        return row
+
+
+def rzjax_rows(bench: Bench, models, batches, dtypes):
+    import jax
+    import jax.numpy as jnp
+
+    import rzjax.clip as clip
+    from rzjax.clip.layers import cast_weights
+
+    jdt = {"bf16": jnp.bfloat16, "fp32": jnp.float32}
+    for cfg in models:
+        params = clip.init_params(cfg, jax.random.PRNGKey(0))
+        flops = clip.image_flops(cfg)
+        for dtype in dtypes:
+            p = {"visual": cast_weights(params["visual"], jdt[dtype])}
+            variants = [("scan", {})]
+            if dtype == "bf16" and not bench.args.no_variants:
+                variants += [("unrolled", {"unroll": True}), ("cudnn-attn", {"attention": "cudnn"}),
+                             ("cudnn-attn+unrolled", {"attention": "cudnn", "unroll": True})]
+            for batch in batches:
+                px = jax.random.normal(jax.random.PRNGKey(batch), (batch, cfg.image_size,
+                                                                   cfg.image_size, 3))
+                for variant, kw in variants if batch == max(batches) else variants[:1]:
+                    def factory(kw=kw, px=px, dtype=dtype, cfg=cfg, p=p):
+                        def run(pp, x):
+                            return clip.encode_image(pp, x, cfg, jdt[dtype], **kw)
+
+                        f = jax.jit(run)
+                        return lambda: f(p, px)
+
+                    bench.add("rzjax", variant, cfg, dtype, batch, factory,
+                              lambda x: x.block_until_ready(), flops)
+                del px
+        del params
+
+
+def torch_rows(bench: Bench, models, batches, dtypes, compile_too: bool):
+    import torch
+    from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
+
+    import rzjax.clip as clip
+
+    dev = "cuda" if torch.cuda.is_available() else "cpu"
+    tdt = {"bf16": torch.bfloat16, "fp32": torch.float32}
+
+    def sync(x):
+        if dev == "cuda":
+            torch.cuda.synchronize()
+        return x
+
+    for cfg in models:
+        hcfg = CLIPVisionConfig(
+            hidden_size=cfg.vision_width, intermediate_size=cfg.mlp_ratio * cfg.vision_width,
+            num_hidden_layers=cfg.vision_layers, num_attention_heads=cfg.vision_heads,
+            image_size=cfg.image_size, patch_size=cfg.patch_size, projection_dim=cfg.embed_dim,
+            hidden_act=cfg.activation)
+        flops = clip.image_flops(cfg)
+        for dtype in dtypes:
+            torch.manual_seed(0)
+            model = CLIPVisionModelWithProjection(hcfg).to(dev, tdt[dtype]).eval()
+            modes = [("eager", None)] + ([("torch.compile", "default")] if compile_too else [])
+            for mode, cmode in modes:
+                for batch in batches:
+                    px = torch.randn(batch, 3, cfg.image_size, cfg.image_size, device=dev,
+                                     dtype=tdt[dtype])
+
+                    def factory(px=px, cmode=cmode, model=model):
+                        m = model
+                        if cmode:
+                            torch._dynamo.reset()  # fresh caches: no silent fallback to eager
+                            m = torch.compile(model, mode=cmode)
+
+                        def call():
+                            with torch.inference_mode():
+                                return m(pixel_values=px).image_embeds
+
+                        return call
+
+                    bench.add("transformers+torch", mode, cfg, dtype, batch, factory, sync, flops)
+                    del px
+            del model
+            if dev == "cuda":
+                torch.cuda.empty_cache()
+
+
+def _fmt(v, spec):
+    return format(v, spec) if isinstance(v, int | float) else "-"
+
+
+def _fmt_row(r):
+    return (f"{r['impl']:<19} {r['variant']:<20} {r['model']:<9} {r['dtype']:<5} "
+            f"{r['batch']:>5} {_fmt(r['img_per_s'], '>11,.0f')} "
+            f"{_fmt(r['ms_per_batch'], '>10.2f')} "
+            f"{_fmt(r['tflops'], '>7.1f')} {_fmt(r['roofline_frac'], '>6.1%')} "
+            f"{_fmt(r['compile_s'], '>7.1f')}  {r['note']}")
+
+
+HEADER = (f"{'impl':<19} {'variant':<20} {'model':<9} {'dtype':<5} {'batch':>5} "
+          f"{'img/s':>11} {'ms/batch':>10} {'TFLOP/s':>7} {'roof':>6} {'first_s':>7}  note")
+
+
+def _ratios(rows):
+    """rzjax (best variant) vs transformers eager / torch.compile per (model, dtype, batch)."""
+    out = []
+    keys = sorted({(r["model"], r["dtype"], r["batch"]) for r in rows})
+    for key in keys:
+        sel = [r for r in rows if (r["model"], r["dtype"], r["batch"]) == key and r["img_per_s"]]
+        ours = [r for r in sel if r["impl"] == "rzjax"]
+        if not ours:
+            continue
+        best = max(ours, key=lambda r: r["img_per_s"])
+        default = next((r for r in ours if r["variant"] == "scan"), best)
+        entry = dict(model=key[0], dtype=key[1], batch=key[2], rzjax_default=default["img_per_s"],
+                     rzjax_best=best["img_per_s"], rzjax_best_variant=best["variant"])
+        for mode in ("eager", "torch.compile"):
+            ref = next((r for r in sel if r["impl"] != "rzjax" and r["variant"] == mode), None)
+            if ref:
+                entry[f"vs_{mode}"] = round(default["img_per_s"] / ref["img_per_s"], 2)
+        out.append(entry)
+    return out
+
+
+def main():
+    args = _parse()
+    if args.quick:
+        os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    # Share the GPU with PyTorch: no JAX preallocation, and cap JAX's pool.
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.45")
+    import jax
+    import jax.numpy as jnp
+
+    import rzjax.clip as clip
+
+    dev = jax.devices()[0]
+    device = f"{dev.platform}:{getattr(dev, 'device_kind', '?')}"
+    if args.quick:
+        models = [clip.get_config("tiny", image_size=64, patch_size=16)]
+        batches = [1, 8]
+        roof_n = 512
+        args.min_time = min(args.min_time, 0.2)
+    else:
+        models = [clip.get_config(m.strip()) for m in args.models.split(",") if m.strip()]
+        batches = [int(b) for b in args.batches.split(",")]
+        roof_n = 8192
+    dtypes = [d.strip() for d in args.dtypes.split(",")]
+    bench = Bench(args, device)
+    print(f"device {device}; jax {jax.__version__}; python {platform.python_version()}; "
+          "ALL WEIGHTS RANDOM (same FLOPs as the real checkpoints)")
+    for d, jd in (("bf16", jnp.bfloat16), ("fp32", jnp.float32)):
+        if d in dtypes:
+            bench.roof[d] = round(roofline(jax, jnp, roof_n, jd, args.min_time), 1)
+            print(f"measured {d} matmul roofline ({roof_n}^3): {bench.roof[d]} TFLOP/s", flush=True)
+    for cfg in models:
+        print(f"{cfg.name}: {clip.image_flops(cfg) / 1e9:.2f} GFLOP per image")
+    print(HEADER)
+    # Most important rows first (bf16), so a time-budget cut drops the least useful ones.
+    for d in dtypes:
+        rzjax_rows(bench, models, batches, [d])
+        if not args.no_torch:
+            try:
+                torch_rows(bench, models, batches, [d], compile_too=not args.no_compile)
+            except ImportError as e:
+                print(f"transformers/torch unavailable: {e}")
+    _write(args, bench, models)
+
+
+def _write(args, bench, models):
+    import rzjax.clip as clip
+
+    rows = bench.rows
+    gflop = {c.name: round(clip.image_flops(c) / 1e9, 2) for c in models}
+    names = set(gflop)
+    os.makedirs(args.out, exist_ok=True)
+    jpath, cpath = os.path.join(args.out, "results.json"), os.path.join(args.out, "results.csv")
+    roof = {bench.device: bench.roof}
+    if args.merge and os.path.exists(jpath):
+        with open(jpath) as f:
+            old = json.load(f)
+        rows = [r for r in old.get("rows", []) if r["model"] not in names] + rows
+        roof = {**old.get("roofline_tflops", {}), **roof}
+        gflop = {**old.get("gflop_per_image", {}), **gflop}
+    torch_version = None
+    try:
+        import torch
+
+        torch_version = torch.__version__
+    except ImportError:
+        pass
+    summary = dict(
+        weights="RANDOM (same FLOPs as real checkpoints)", roofline_tflops=roof,
+        gflop_per_image=gflop,
+        goal=f"ViT-B-32 bf16 batch 2048 >= {GOAL_IMG_S} img/s on H100",
+        ratios=_ratios(rows), torch=torch_version, argv=sys.argv[1:], rows=rows)
+    with open(jpath, "w") as f:
+        json.dump(summary, f, indent=2)
+    with open(cpath, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    print("\n" + HEADER)
+    for r in rows:
+        print(_fmt_row(r))
+    print("\nratios (rzjax default variant / transformers):")
+    for e in summary["ratios"]:
+        print("  " + ", ".join(f"{k}={v}" for k, v in e.items()))
+    goal = [r for r in rows if r["impl"] == "rzjax" and r["model"] == "ViT-B-32"
+            and r["dtype"] == "bf16" and r["batch"] == 2048 and r["img_per_s"]]
+    if goal:
+        best = max(goal, key=lambda r: r["img_per_s"])
+        print(f"goal {summary['goal']}: best {best['img_per_s']:,.0f} img/s ({best['variant']}) "
+              f"-> {'MET' if best['img_per_s'] >= GOAL_IMG_S else 'NOT MET'} on {best['device']}")
+    print(f"wrote {cpath} and {jpath}")
+
+
+if __name__ == "__main__":
+    main()
