@@ -25,7 +25,7 @@ import traceback
 
 GOAL_IMG_S = 55_000  # ViT-B/32 bf16 batch 2048 on one H100
 FIELDS = ["impl", "variant", "model", "dtype", "batch", "img_per_s", "ms_per_batch", "tflops",
-          "roofline_frac", "compile_s", "weights", "device", "note"]
+          "roofline_frac", "compile_s", "min_cos_vs_fp32", "weights", "device", "note"]
 
 
 def _parse():
@@ -85,10 +85,12 @@ class Bench:
     def over_budget(self) -> bool:
         return time.perf_counter() - self.t0 > self.args.time_budget
 
-    def add(self, impl, variant, cfg, dtype, batch, fn_factory, sync, flops_per_img):
+    def add(self, impl, variant, cfg, dtype, batch, fn_factory, sync, flops_per_img, check=None):
+        """Time one configuration; `check(output) -> min cosine` validates its numerics."""
         row = dict(impl=impl, variant=variant, model=cfg.name, dtype=dtype, batch=batch,
                    img_per_s=None, ms_per_batch=None, tflops=None, roofline_frac=None,
-                   compile_s=None, weights="random", device=self.device, note="")
+                   compile_s=None, min_cos_vs_fp32=None, weights="random", device=self.device,
+                   note="")
         if self.over_budget():
             row["note"] = "skipped: time budget"
             self.rows.append(row)
@@ -96,15 +98,19 @@ class Bench:
         try:
             t = time.perf_counter()
             fn = fn_factory()
-            sync(fn())  # first call: compile (jit / torch.compile) + run
+            out = sync(fn())  # first call: compile (jit / torch.compile) + run
             row["compile_s"] = round(time.perf_counter() - t, 2)
+            if check is not None:
+                row["min_cos_vs_fp32"] = round(float(check(out)), 6)
+            del out
             sec, n = _time_calls(fn, self.args.min_time, sync)
             row["img_per_s"] = round(batch / sec, 1)
             row["ms_per_batch"] = round(sec * 1e3, 3)
-            row["tflops"] = round(batch * flops_per_img / sec / 1e12, 2)
+            tflops = batch * flops_per_img / sec / 1e12
+            row["tflops"] = float(f"{tflops:.4g}")
             roof = self.roof.get(dtype)
             if roof:
-                row["roofline_frac"] = round(row["tflops"] / roof, 3)
+                row["roofline_frac"] = round(tflops / roof, 3)
             row["note"] = f"{n} timed calls"
         except Exception as e:  # record and continue (e.g. torch.compile or cuDNN failures)
             row["note"] = f"error: {type(e).__name__}: {str(e).splitlines()[0][:200]}"
@@ -120,22 +126,40 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
     import jax.numpy as jnp
 
     import rzjax.clip as clip
-    from rzjax.clip.layers import cast_weights
+    from rzjax.clip.layers import cast_weights, resolve_attention
 
     jdt = {"bf16": jnp.bfloat16, "fp32": jnp.float32}
+    n_ref = 8
     for cfg in models:
         params = clip.init_params(cfg, jax.random.PRNGKey(0))
         flops = clip.image_flops(cfg)
+        ref_px = jax.random.normal(jax.random.PRNGKey(7), (n_ref, cfg.image_size,
+                                                           cfg.image_size, 3))
+        ref = jax.jit(lambda pp, x, cfg=cfg: clip.encode_image(pp, x, cfg, jnp.float32,
+                                                               attention="xla"))(params, ref_px)
+
+        def check(out, ref=ref):
+            return jnp.min(jnp.sum(out[:n_ref] * ref, axis=-1))
+
         for dtype in dtypes:
             p = {"visual": cast_weights(params["visual"], jdt[dtype])}
-            variants = [("scan", {})]
+            variants = [{}]
             if dtype == "bf16" and not bench.args.no_variants:
-                variants += [("unrolled", {"unroll": True}), ("cudnn-attn", {"attention": "cudnn"}),
-                             ("cudnn-attn+unrolled", {"attention": "cudnn", "unroll": True})]
+                variants += [{"unroll": True}, {"attention": "xla"},
+                             {"attention": "cudnn"}, {"attention": "xla", "unroll": True},
+                             {"attention": "cudnn", "unroll": True}]
             for batch in batches:
                 px = jax.random.normal(jax.random.PRNGKey(batch), (batch, cfg.image_size,
                                                                    cfg.image_size, 3))
-                for variant, kw in variants if batch == max(batches) else variants[:1]:
+                px = px.at[:n_ref].set(ref_px) if batch >= n_ref else px
+                for kw in variants if batch == max(batches) else variants[:1]:
+                    attn = resolve_attention(kw.get("attention", "auto"), jdt[dtype])
+                    variant = f"{'unrolled' if kw.get('unroll') else 'scan'}/{attn}"
+                    variant += " (default)" if not kw else ""
+                    if kw and variant.split(" ")[0] in {
+                            r["variant"].split(" ")[0] for r in bench.rows
+                            if (r["model"], r["dtype"], r["batch"]) == (cfg.name, dtype, batch)}:
+                        continue  # same as the default after resolving "auto"
                     def factory(kw=kw, px=px, dtype=dtype, cfg=cfg, p=p):
                         def run(pp, x):
                             return clip.encode_image(pp, x, cfg, jdt[dtype], **kw)
@@ -144,7 +168,8 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                         return lambda: f(p, px)
 
                     bench.add("rzjax", variant, cfg, dtype, batch, factory,
-                              lambda x: x.block_until_ready(), flops)
+                              lambda x: x.block_until_ready(), flops,
+                              check if batch >= n_ref else None)
                 del px
         del params
 
@@ -203,15 +228,16 @@ def _fmt(v, spec):
 
 
 def _fmt_row(r):
-    return (f"{r['impl']:<19} {r['variant']:<20} {r['model']:<9} {r['dtype']:<5} "
+    return (f"{r['impl']:<19} {r['variant']:<24} {r['model']:<9} {r['dtype']:<5} "
             f"{r['batch']:>5} {_fmt(r['img_per_s'], '>11,.0f')} "
             f"{_fmt(r['ms_per_batch'], '>10.2f')} "
             f"{_fmt(r['tflops'], '>7.1f')} {_fmt(r['roofline_frac'], '>6.1%')} "
-            f"{_fmt(r['compile_s'], '>7.1f')}  {r['note']}")
+            f"{_fmt(r['compile_s'], '>7.1f')} {_fmt(r['min_cos_vs_fp32'], '>8.5f')}  {r['note']}")
 
 
-HEADER = (f"{'impl':<19} {'variant':<20} {'model':<9} {'dtype':<5} {'batch':>5} "
-          f"{'img/s':>11} {'ms/batch':>10} {'TFLOP/s':>7} {'roof':>6} {'first_s':>7}  note")
+HEADER = (f"{'impl':<19} {'variant':<24} {'model':<9} {'dtype':<5} {'batch':>5} "
+          f"{'img/s':>11} {'ms/batch':>10} {'TFLOP/s':>7} {'roof':>6} {'first_s':>7} "
+          f"{'min_cos':>8}  note")
 
 
 def _ratios(rows):
@@ -224,7 +250,7 @@ def _ratios(rows):
         if not ours:
             continue
         best = max(ours, key=lambda r: r["img_per_s"])
-        default = next((r for r in ours if r["variant"] == "scan"), best)
+        default = next((r for r in ours if r["variant"].endswith("(default)")), best)
         entry = dict(model=key[0], dtype=key[1], batch=key[2], rzjax_default=default["img_per_s"],
                      rzjax_best=best["img_per_s"], rzjax_best_variant=best["variant"])
         for mode in ("eager", "torch.compile"):
@@ -264,7 +290,7 @@ def main():
           "ALL WEIGHTS RANDOM (same FLOPs as the real checkpoints)")
     for d, jd in (("bf16", jnp.bfloat16), ("fp32", jnp.float32)):
         if d in dtypes:
-            bench.roof[d] = round(roofline(jax, jnp, roof_n, jd, args.min_time), 1)
+            bench.roof[d] = float(f"{roofline(jax, jnp, roof_n, jd, args.min_time):.4g}")
             print(f"measured {d} matmul roofline ({roof_n}^3): {bench.roof[d]} TFLOP/s", flush=True)
     for cfg in models:
         print(f"{cfg.name}: {clip.image_flops(cfg) / 1e9:.2f} GFLOP per image")

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 from jax import lax
 
-ATTENTION_IMPLS = ("xla", "cudnn")
+ATTENTION_IMPLS = ("auto", "xla", "cudnn")
 
 
 def precision_for(dtype) -> lax.Precision:
@@ -60,17 +62,33 @@ def _attention_xla(q, k, v, causal: bool, dtype):
     )
 
 
+def resolve_attention(impl: str, dtype) -> str:
+    """'auto' -> cuDNN flash attention on GPU for bf16/fp16 (reads [B, T, H, Dh] in place,
+    never materialises the scores), else the XLA einsum/softmax path."""
+    if impl not in ATTENTION_IMPLS:
+        raise ValueError(f"unknown attention impl {impl!r}; valid: {ATTENTION_IMPLS}")
+    if impl != "auto":
+        return impl
+    low_precision = jnp.dtype(dtype) in (jnp.dtype(jnp.bfloat16), jnp.dtype(jnp.float16))
+    return "cudnn" if low_precision and jax.default_backend() == "gpu" else "xla"
+
+
 def attention(x, blk, heads: int, causal: bool, dtype, impl: str):
     """Multi-head self-attention with one fused QKV projection (q, k, v order as OpenAI)."""
     b, t, w = x.shape
     qkv = dense(x, blk["qkv_w"], blk["qkv_b"], dtype).reshape(b, t, 3, heads, w // heads)
     q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]
-    if impl == "xla":
+    chosen = resolve_attention(impl, dtype)
+    o = None
+    if chosen == "cudnn":
+        try:
+            o = jax.nn.dot_product_attention(q, k, v, is_causal=causal, implementation="cudnn")
+        except (RuntimeError, NotImplementedError, ValueError) as e:
+            if impl == "cudnn":
+                raise
+            warnings.warn(f"cuDNN attention unavailable ({e}); using XLA attention", stacklevel=2)
+    if o is None:
         o = _attention_xla(q, k, v, causal, dtype)
-    elif impl == "cudnn":
-        o = jax.nn.dot_product_attention(q, k, v, is_causal=causal, implementation="cudnn")
-    else:
-        raise ValueError(f"unknown attention impl {impl!r}; valid: {ATTENTION_IMPLS}")
     return dense(o.reshape(b, t, w), blk["out_w"], blk["out_b"], dtype)
 
 

@@ -22,11 +22,11 @@ import numpy as np
 
 from rzjax.clip.config import CLIPConfig
 from rzjax.clip.layers import (
-    ATTENTION_IMPLS,
     activation_fn,
     cast_weights,
     dense,
     layer_norm,
+    resolve_attention,
     transformer,
 )
 from rzjax.clip.preprocess import preprocess
@@ -105,12 +105,11 @@ def _l2_normalise(x):
 
 
 def _check_impl(impl: str):
-    if impl not in ATTENTION_IMPLS:
-        raise ValueError(f"unknown attention impl {impl!r}; valid: {ATTENTION_IMPLS}")
+    resolve_attention(impl, jnp.float32)
 
 
 def encode_image(params, pixels, config: CLIPConfig, dtype=jnp.float32, *,
-                 attention: str = "xla", unroll: int | bool = 1, normalize: bool = True):
+                 attention: str = "auto", unroll: int | bool = 1, normalize: bool = True):
     """Image embeddings float32[B, E] (L2-normalised) from `preprocess` output float[B, S, S, 3]."""
     _check_impl(attention)
     s, p, w = config.image_size, config.patch_size, config.vision_width
@@ -143,7 +142,7 @@ def encode_image(params, pixels, config: CLIPConfig, dtype=jnp.float32, *,
 
 
 def encode_text(params, tokens, config: CLIPConfig, dtype=jnp.float32, *,
-                attention: str = "xla", unroll: int | bool = 1, normalize: bool = True):
+                attention: str = "auto", unroll: int | bool = 1, normalize: bool = True):
     """Text embeddings float32[N, E] (L2-normalised) from token ids int[N, context_length]."""
     _check_impl(attention)
     if tokens.ndim != 2 or tokens.shape[1] != config.context_length:
