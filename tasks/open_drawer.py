@@ -1,0 +1,313 @@
+"""OpenCabinetDrawer-v1 in MJX, re-expressed with a Panda and a procedural cabinet.
+
+**Deviation (for the README): a different robot and different cabinets.** ManiSkill's task
+(maniskill_tasks.md section 5) drives a Fetch mobile manipulator to one of 25 downloaded
+PartNet-Mobility cabinets. Here the fixed Panda of the table tasks stands at ManiSkill's Panda
+base pose (-0.615, 0, 0) on the floor (z = 0, no table) with the ``panda`` rest keyframe
+(joint 7 = +pi/4) and N(0, 0.02) arm noise, and the cabinet is procedural: a static carcass of
+box walls with a lower fixed front, one drawer (front panel, sides, bottom, back) on a slide
+joint of range [0, travel] (closed = 0, damping 1 N s/m) and a horizontal bar handle on 5 cm
+standoffs whose centre is the reward's handle point. The carcass is a mocap body, so every reset
+places the cabinet anew; MJX has one model per program, so the cabinet's *sizes* and the drawer
+travel are config fields (``sample_geometry(seed)`` draws them from the documented ranges):
+
+* depth U(0.35, 0.5) m, width U(0.45, 0.7) m, height U(0.45, 0.65) m, drawer front height
+  U(0.12, 0.2) m, travel U(0.2, min(0.32, depth - 0.08)) m; defaults 0.42 x 0.56 x 0.55 m,
+  0.16 m drawer, 0.26 m travel.
+
+Per reset (the analogue of ManiSkill's polar Fetch placement, scaled to a fixed Panda): cabinet
+yaw ~ U(-0.1 pi, 0.1 pi) about the handle, closed-drawer handle position x ~ base + U(0.52, 0.62)
+m, y ~ U(-0.12, 0.12) m; the handle height follows from the cabinet size. Two seeds therefore
+show the cabinet at visibly different places and angles.
+
+Success (ManiSkill's code, not its docstring): q >= 0.75 travel and the drawer's linear speed
+<= 0.1 m/s (its angular speed is 0: the carcass is static and the drawer only slides).
+Dense reward (section 5.4, maximum 5, ``normalized`` = dense / 5), with the Panda TCP (finger
+midpoint) in place of Fetch's ``gripper_link``: d = |tcp - handle|, left = (0.75 travel - q) /
+(0.75 travel); reach = 1 - tanh(5 d), or 2 once left < 0.999; open = 2 (1 - left), or 3 once open
+enough; dense = reach + open, or 5 on success.
+
+Observation (32): Panda qpos 9, qvel 9, tcp_pose 7, handle - tcp 3, drawer q 1, handle pos 3
+(ManiSkill's extras in its order; Fetch's 15 + 15 joints become the Panda's 9 + 9).
+
+Contacts are explicit pairs only: both finger pads against the handle bar and the drawer front
+(friction 1.5, the average of the finger's 2.0 and the cabinet's 1.0). Physics step 0.005 s
+(10 substeps per 0.05 s control step). ``progress`` = q / travel, clipped to [0, 1].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax import math as bm
+from brax.envs.base import State
+from mujoco import mjx
+from rzjax.tasks import panda, scene
+from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
+from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, stiffen_panda
+
+CARCASS_RGBA = (0.55, 0.38, 0.24, 1.0)  # walnut
+FRONT_RGBA = (0.80, 0.66, 0.47, 1.0)  # lighter oak drawer front
+HANDLE_RGBA = (0.15, 0.15, 0.17, 1.0)
+WALL = 0.018  # carcass wall / drawer panel thickness
+GAP = 0.004  # clearance between the drawer front and the carcass
+HANDLE_STANDOFF = 0.05  # handle bar centre in front of the drawer front
+HANDLE_HALF = (0.012, 0.08, 0.012)  # bar half-sizes (depth, length, height)
+CABINET_FRICTION = 1.0
+PAD_FRICTION = 0.5 * (panda.FINGER_FRICTION + CABINET_FRICTION)
+MIN_OPEN_FRAC = 0.75
+REWARD_TERMS = ("reach", "open")
+
+__all__ = ["OpenDrawer", "OpenDrawerConfig", "drawer_terms", "sample_geometry"]
+
+
+@dataclasses.dataclass(frozen=True)
+class OpenDrawerConfig(TaskConfig):
+    """OpenCabinetDrawer-v1 with the Panda; cabinet geometry fixed per instance."""
+
+    episode_length: int = 100
+    sim_dt: float = 0.005
+    solver_iterations: int = 4
+    cabinet_size: tuple[float, float, float] = (0.42, 0.56, 0.55)  # depth, width, height
+    drawer_height: float = 0.16  # height of the drawer front
+    drawer_travel: float = 0.26
+    drawer_damping: float = 1.0
+    drawer_mass: float = 1.5
+    robot_init_qpos_noise: float = 0.02
+    handle_dx_range: tuple[float, float] = (0.52, 0.62)  # handle x minus the robot base x
+    handle_y_range: tuple[float, float] = (-0.12, 0.12)
+    yaw_range: tuple[float, float] = (-0.1 * math.pi, 0.1 * math.pi)
+
+    def __post_init__(self):
+        depth, width, height = self.cabinet_size
+        if not (0.2 <= depth <= 0.8 and 0.3 <= width <= 1.0 and 0.3 <= height <= 1.0):
+            raise ValueError(f"cabinet_size {self.cabinet_size} outside (0.2-0.8, 0.3-1, 0.3-1) m")
+        if not 0.06 <= self.drawer_height <= height - 4 * WALL:
+            raise ValueError(
+                f"drawer_height {self.drawer_height} must be in [0.06, {height - 4 * WALL}]")
+        if not 0.05 <= self.drawer_travel <= depth - 0.06:
+            raise ValueError(
+                f"drawer_travel {self.drawer_travel} must be in [0.05, {depth - 0.06}]")
+
+
+def sample_geometry(seed: int) -> dict:
+    """A random cabinet from the documented ranges, as ``make`` overrides (host, numpy)."""
+    rng = np.random.default_rng(seed)
+    depth = float(rng.uniform(0.35, 0.5))
+    size = (depth, float(rng.uniform(0.45, 0.7)), float(rng.uniform(0.45, 0.65)))
+    travel = float(rng.uniform(0.2, min(0.32, depth - 0.08)))
+    return {"cabinet_size": size, "drawer_height": float(rng.uniform(0.12, 0.2)),
+            "drawer_travel": travel}
+
+
+def drawer_layout(cfg: OpenDrawerConfig) -> dict:
+    """Cabinet-frame layout (x into the cabinet from its front face, z up from the floor)."""
+    depth, width, height = cfg.cabinet_size
+    dz = height - WALL - GAP - cfg.drawer_height / 2  # drawer centre height
+    handle = (-WALL - HANDLE_STANDOFF, 0.0, dz)
+    return {"depth": depth, "width": width, "height": height, "drawer_z": dz, "handle": handle}
+
+
+def drawer_terms(tcp_pos, handle_pos, q, qdot, travel):
+    """ManiSkill's reward terms and success from the TCP, handle and drawer joint (pure)."""
+    target = MIN_OPEN_FRAC * travel
+    d = jnp.linalg.norm(tcp_pos - handle_pos)
+    left = (target - q) / target
+    open_enough = q >= target
+    success = open_enough & (jnp.abs(qdot) <= 0.1)
+    reach = jnp.where(left < 0.999, 2.0, 1.0 - jnp.tanh(5.0 * d))
+    opened = jnp.where(open_enough, 3.0, 2.0 * (1.0 - left))
+    dense = jnp.where(success, 5.0, reach + opened)
+    return {"reach": reach, "open": opened, "success": success, "dense": dense}
+
+
+class OpenDrawer(MjxTask):
+    """OpenCabinetDrawer-v1 (Panda, procedural cabinet): pull the drawer open (100 steps)."""
+
+    name = "open_drawer"
+    goal = "The cabinet drawer is fully open"
+    camera = "render_camera"
+    config_class = OpenDrawerConfig
+
+    def __init__(self, config: OpenDrawerConfig = OpenDrawerConfig()):
+        super().__init__(config)
+        m = self._mj_model
+        self.idx = panda.PandaIndices.from_model(m)
+        self.cabinet_mocap = int(m.body_mocapid[m.body("cabinet").id])
+        joint = m.joint("drawer_slide").id
+        self.drawer_qpos = int(m.jnt_qposadr[joint])
+        self.drawer_dof = int(m.jnt_dofadr[joint])
+        self.handle_site = m.site("handle").id
+        self.layout = drawer_layout(config)
+
+    # -- model -----------------------------------------------------------------------------
+    def _build_mj_model(self) -> mujoco.MjModel:
+        c: OpenDrawerConfig = self._config
+        lay = drawer_layout(c)
+        depth, width, height, dz = lay["depth"], lay["width"], lay["height"], lay["drawer_z"]
+        spec = panda.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        scene.add_table_scene(spec, table=False)
+        box = mujoco.mjtGeom.mjGEOM_BOX
+        cab = spec.worldbody.add_body(name="cabinet", pos=(0.2, 0.0, 0.0), mocap=True)
+        w2, h2, d2, t2 = width / 2, height / 2, depth / 2, WALL / 2
+        slot_bottom = dz - c.drawer_height / 2 - GAP
+        carcass = {
+            "side_left": ((d2, t2, h2), (d2, w2 - t2, h2)),
+            "side_right": ((d2, t2, h2), (d2, -w2 + t2, h2)),
+            "top": ((d2, w2, t2), (d2, 0.0, height - t2)),
+            "back": ((t2, w2, h2), (depth - t2, 0.0, h2)),
+            "shelf": ((d2, w2 - WALL, t2), (d2, 0.0, slot_bottom - t2)),
+            "lower_front": ((t2, w2 - WALL, (slot_bottom - WALL) / 2),
+                            (t2, 0.0, (slot_bottom - WALL) / 2)),
+        }
+        for nm, (size, pos) in carcass.items():
+            rgba = FRONT_RGBA if nm == "lower_front" else CARCASS_RGBA
+            cab.add_geom(name=f"cab_{nm}", type=box, size=size, pos=pos, rgba=rgba)
+        drawer = cab.add_body(name="drawer", pos=(0.0, 0.0, dz))
+        drawer.add_joint(name="drawer_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=(-1, 0, 0),
+                         range=(0.0, c.drawer_travel), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                         damping=c.drawer_damping)
+        drawer.mass = c.drawer_mass
+        drawer.inertia = (0.05, 0.05, 0.05)
+        drawer.ipos, drawer.iquat = (depth / 2, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+        drawer.explicitinertial = True
+        fw, fh = w2 - WALL - GAP, c.drawer_height / 2
+        inner = depth - 2 * WALL  # drawer box depth behind its front
+        parts = {
+            "front": ((t2, fw, fh), (-t2, 0.0, 0.0), FRONT_RGBA),
+            "bottom": ((inner / 2, fw - WALL, t2), (inner / 2, 0.0, -fh + t2), CARCASS_RGBA),
+            "dside_left": ((inner / 2, t2, fh * 0.8), (inner / 2, fw - WALL - t2, -fh * 0.2),
+                           CARCASS_RGBA),
+            "dside_right": ((inner / 2, t2, fh * 0.8), (inner / 2, -fw + WALL + t2, -fh * 0.2),
+                            CARCASS_RGBA),
+            "dback": ((t2, fw - WALL, fh * 0.8), (inner - t2, 0.0, -fh * 0.2), CARCASS_RGBA),
+        }
+        for nm, (size, pos, rgba) in parts.items():
+            drawer.add_geom(name=f"drawer_{nm}", type=box, size=size, pos=pos, rgba=rgba,
+                            density=0.0)
+        hx = -WALL - HANDLE_STANDOFF
+        drawer.add_geom(name="handle", type=box, size=HANDLE_HALF, pos=(hx, 0.0, 0.0),
+                        rgba=HANDLE_RGBA, density=0.0)
+        for k, y in enumerate((-0.8 * HANDLE_HALF[1], 0.8 * HANDLE_HALF[1])):
+            drawer.add_geom(name=f"handle_post{k}", type=box, size=(HANDLE_STANDOFF / 2, 0.006,
+                            0.006), pos=(-WALL - HANDLE_STANDOFF / 2, y, 0.0), rgba=HANDLE_RGBA,
+                            density=0.0)
+        drawer.add_site(name="handle", pos=(hx, 0.0, 0.0), size=(0.005, 0, 0), group=4)
+        scene.add_camera(spec, "render_camera", (0.45, -1.25, 1.15), (-0.15, 0.05, 0.3), 1.0)
+
+        for g in spec.geoms:
+            g.contype, g.conaffinity = 0, 0
+        for pad in ("left_pad", "right_pad"):
+            for obj in ("handle", "drawer_front"):
+                spec.add_pair(name=f"{pad}-{obj}", geomname1=pad, geomname2=obj, condim=3,
+                              friction=(PAD_FRICTION, PAD_FRICTION, 0.005, 0.0001, 0.0001),
+                              solref=PAIR_SOLREF, solimp=PAIR_SOLIMP)
+        stiffen_panda(spec)
+        return spec.compile()
+
+    # -- Env API -----------------------------------------------------------------------------
+    @property
+    def action_size(self) -> int:
+        """pd_joint_delta_pos: 7 arm deltas + 1 gripper."""
+        return panda.ACTION_SIZE
+
+    def cabinet_pose(self, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Sample the cabinet's (pos, quat) so that the closed handle lands in the ranges."""
+        c: OpenDrawerConfig = self._config
+        k_dx, k_y, k_yaw = jax.random.split(rng, 3)
+        dx = jax.random.uniform(k_dx, (), minval=c.handle_dx_range[0], maxval=c.handle_dx_range[1])
+        y = jax.random.uniform(k_y, (), minval=c.handle_y_range[0], maxval=c.handle_y_range[1])
+        yaw = jax.random.uniform(k_yaw, (), minval=c.yaw_range[0], maxval=c.yaw_range[1])
+        quat = jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
+        handle_local = jnp.asarray(self.layout["handle"], jnp.float32)
+        handle_world = jnp.stack([panda.BASE_POS[0] + dx, y, handle_local[2]])
+        pos = handle_world - bm.rotate(handle_local, quat)
+        return pos, quat
+
+    def reset(self, rng: jax.Array) -> State:
+        """Closed drawer, cabinet placed at random, Panda at rest with noise."""
+        c: OpenDrawerConfig = self._config
+        k_robot, k_cab = jax.random.split(rng)
+        robot_q = panda.rest_qpos(k_robot, c.robot_init_qpos_noise, j7=math.pi / 4)
+        cab_pos, cab_quat = self.cabinet_pose(k_cab)
+        qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(robot_q).at[self.drawer_qpos].set(0.0)
+        data = mjx.make_data(self._mjx_model)
+        data = data.replace(
+            qpos=qpos,
+            ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]),
+            mocap_pos=data.mocap_pos.at[self.cabinet_mocap].set(cab_pos),
+            mocap_quat=data.mocap_quat.at[self.cabinet_mocap].set(cab_quat),
+        )
+        data = mjx.forward(self._mjx_model, data)
+        obs, terms = self._observe(data)
+        metrics = {f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS}
+        metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
+                       nan=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
+                       bad_action=jnp.float32(0.0))
+        state = State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics,
+                      {"dense": terms["dense"], "normalized": terms["dense"] / 5.0})
+        return nan_guard(state)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
+        action, bad = panda.sanitize_action(action, self.action_size)
+        data = state.pipeline_state
+        ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(self.idx.qpos)], action)
+        data = self.physics_step(data, ctrl)
+        obs, terms = self._observe(data)
+        metrics = dict(state.metrics)
+        metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS})
+        success = terms["success"].astype(jnp.float32)
+        metrics.update(success=success, fail=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
+                       bad_action=bad.astype(jnp.float32))
+        info = dict(state.info, dense=terms["dense"], normalized=terms["dense"] / 5.0)
+        state = state.replace(pipeline_state=data, obs=obs, reward=terms["dense"] / 5.0,
+                              done=success, metrics=metrics, info=info)
+        return nan_guard(state)
+
+    def make_oracle(self):
+        """The scripted solver (``rzjax.tasks.drawer_oracle``)."""
+        from rzjax.tasks.drawer_oracle import oracle
+
+        return oracle(self)
+
+    # -- task quantities ---------------------------------------------------------------------
+    def drawer_state(self, data: mjx.Data) -> dict:
+        """Drawer joint q, q-dot, handle position, slide direction (world) and TCP position."""
+        quat = data.mocap_quat[self.cabinet_mocap]
+        return {
+            "q": data.qpos[self.drawer_qpos],
+            "qdot": data.qvel[self.drawer_dof],
+            "handle_pos": data.site_xpos[self.handle_site],
+            "slide_dir": bm.rotate(jnp.array([-1.0, 0.0, 0.0]), quat),
+            "tcp_pos": data.site_xpos[self.idx.tcp_site],
+        }
+
+    def terms(self, data: mjx.Data) -> dict:
+        """Reward terms and success for ``data``."""
+        s = self.drawer_state(data)
+        return drawer_terms(s["tcp_pos"], s["handle_pos"], s["q"], s["qdot"],
+                            self._config.drawer_travel)
+
+    def _observe(self, data: mjx.Data):
+        s = self.drawer_state(data)
+        obs = jnp.concatenate([
+            data.qpos[jnp.asarray(self.idx.qpos)],
+            data.qvel[jnp.asarray(self.idx.dof)],
+            panda.tcp_pose(data, self.idx),
+            s["handle_pos"] - s["tcp_pos"],
+            s["q"][None],
+            s["handle_pos"],
+        ]).astype(jnp.float32)
+        return obs, self.terms(data)
+
+    def progress(self, state: State) -> jax.Array:
+        """Opening fraction q / travel in [0, 1]."""
+        q = state.pipeline_state.qpos[self.drawer_qpos]
+        return jnp.clip(q / self._config.drawer_travel, 0.0, 1.0).astype(jnp.float32)

@@ -1,0 +1,356 @@
+"""PegInsertionSide-v1 in MJX: pick up a square peg and push it sideways into a box's hole.
+
+Scene (ManiSkill ``peg_insertion_side.py``, maniskill_tasks.md section 4): ManiSkill's table
+scene, the ``panda_wristcam`` rest pose (joint 7 = -pi/4, arm noise N(0, 0.02)), a dynamic box
+peg of half-sizes (L, r, r) with a red head (+x half) and a white tail, and a kinematic yellow
+box of half-size L built from four walls around a square through-hole of half-width
+r + clearance, whose axis is the box's local +x and whose centre sits at (c_y, c_z).
+
+Per reset: peg xy ~ U([-0.1, 0.1] x [-0.3, 0]), z = r, yaw ~ U[pi/2 - pi/3, pi/2 + pi/3];
+box (a mocap body) xy ~ U([-0.05, 0.05] x [0.2, 0.4]), z = L, yaw ~ U[pi/2 - pi/8, pi/2 + pi/8].
+
+Success, dense reward (maximum 10, ``normalized`` = dense / 10) and the 43-D observation
+(9 qpos, 9 qvel, tcp_pose 7, peg_pose 7, peg_half_size 3, box_hole_pose 7, hole radius 1)
+follow ManiSkill exactly, see ``peg_terms``.
+
+Deviations from ManiSkill (documented for the README):
+
+* **One peg geometry per task instance.** ManiSkill samples L ~ U(0.085, 0.125),
+  r ~ U(0.015, 0.025) and the hole offset c = 0.5 (L - r) U(-1, 1)^2 once per parallel env.
+  MJX compiles one model, so L, r and c are config fields (defaults: the middle of the ranges,
+  a centred hole); ``sample_geometry(seed)`` draws ManiSkill's distribution as overrides for
+  ``make("peg_insertion", **overrides)``. Peg and box poses are still sampled every reset.
+* **Grasp test.** ``is_grasping(peg, max_angle=20)`` is computed from MJX contacts: each
+  finger pad's summed pyramidal normal force on the peg >= 0.5 N with the contact normal
+  within 20 degrees of the finger's closing axis.
+* **Contacts** are explicit pairs only: pads-peg, peg-4 walls, peg-table, pads-table; the hand
+  and arm pass through the peg and box (ManiSkill's arm meshes rarely touch them). Pair
+  friction is the average of both materials (PhysX's combine rule): pads-peg 1.15, peg-box and
+  peg-table 0.3.
+* **Physics step** 0.005 s (10 substeps per 0.05 s control step, implicitfast, 4 Newton
+  iterations) instead of PhysX's 0.01 s; the peg is a box-box contact with 3 mm clearance.
+
+``progress`` = 0.5 approach + 0.5 depth: approach = 1 - |head - hole entrance| / 0.5 m
+(clipped, 1 once inside), depth = how far the head is between the entrance (0) and the success
+depth 1.5 cm before the hole centre (1), counted only while the head is inside the hole's square.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax import math as bm
+from brax.envs.base import State
+from mujoco import mjx
+from rzjax.tasks import panda, scene
+from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
+
+HEAD_RGBA = (0.843, 0.173, 0.094, 1.0)  # #EC7357 linearised as ManiSkill's hex2rgba does.
+TAIL_RGBA = (0.851, 0.924, 0.949, 1.0)  # #EDF6F9
+BOX_RGBA = (1.0, 0.652, 0.255, 1.0)  # #FFD289
+DENSITY = 1000.0
+PAD_PEG_FRICTION = 0.5 * (panda.FINGER_FRICTION + scene.DEFAULT_FRICTION)
+REWARD_TERMS = ("reach", "grasp", "pre_insert", "insert")
+# Stiff contacts for the pads (Menagerie's MJX Panda pad values): with the default (0.02, 1)
+# the fingers' 30-100 N PD push sinks through a 2 cm peg.
+PAIR_SOLREF = (0.01, 1.0)
+PAIR_SOLIMP = (0.99, 0.995, 0.001, 0.5, 2.0)
+# Joint armature >= sim_dt * kv (0.5): under implicitfast the PD damping kv=100 acts on an
+# effective inertia M + dt kv, so without armature a light finger or wrist gets constraint
+# forces sized for its tiny M and presses through contacts and its own joint limits.
+PANDA_ARMATURE = 0.5
+APPROACH_SCALE = 0.5  # metres of head-to-entrance distance that count as zero approach
+
+__all__ = ["PegInsertion", "PegInsertionConfig", "box_walls", "peg_terms", "sample_geometry"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PegInsertionConfig(TaskConfig):
+    """PegInsertionSide-v1 constants (ManiSkill section 4); geometry fixed per instance."""
+
+    episode_length: int = 100
+    sim_dt: float = 0.005
+    solver_iterations: int = 4
+    peg_half_length: float = 0.105  # L; ManiSkill draws U(0.085, 0.125) per env
+    peg_half_width: float = 0.02  # r; ManiSkill draws U(0.015, 0.025) per env
+    hole_offset: tuple[float, float] = (0.0, 0.0)  # (c_y, c_z) in the box frame
+    clearance: float = 0.003
+    robot_init_qpos_noise: float = 0.02
+    peg_xy_low: tuple[float, float] = (-0.1, -0.3)
+    peg_xy_high: tuple[float, float] = (0.1, 0.0)
+    peg_yaw_range: tuple[float, float] = (math.pi / 2 - math.pi / 3, math.pi / 2 + math.pi / 3)
+    box_xy_low: tuple[float, float] = (-0.05, 0.2)
+    box_xy_high: tuple[float, float] = (0.05, 0.4)
+    box_yaw_range: tuple[float, float] = (math.pi / 2 - math.pi / 8, math.pi / 2 + math.pi / 8)
+
+    def __post_init__(self):
+        length, r = self.peg_half_length, self.peg_half_width
+        if not 0.0 < r + self.clearance < length:
+            raise ValueError(
+                f"peg_half_width + clearance ({r + self.clearance}) must lie in (0, "
+                f"peg_half_length={length})"
+            )
+        bound = 0.5 * (length - r)
+        if any(abs(c) > bound + 1e-9 for c in self.hole_offset) or len(self.hole_offset) != 2:
+            raise ValueError(
+                f"hole_offset {self.hole_offset} must be 2 values within +-{bound:.4f}")
+
+
+def sample_geometry(seed: int) -> dict:
+    """ManiSkill's per-env peg geometry draw, as ``make`` overrides (host, numpy)."""
+    rng = np.random.default_rng(seed)
+    length = float(rng.uniform(0.085, 0.125))
+    r = float(rng.uniform(0.015, 0.025))
+    c = 0.5 * (length - r) * rng.uniform(-1, 1, size=2)
+    return {"peg_half_length": length, "peg_half_width": r,
+            "hole_offset": (float(c[0]), float(c[1]))}
+
+
+def box_walls(length: float, r: float, clearance: float, c_y: float, c_z: float):
+    """The four walls ((half-size), (centre)) of the box with a square hole, box frame."""
+    hole = r + clearance
+    t = 0.5 * (length - hole)
+    off = t + hole
+    hy, hz = 0.5 * c_y, 0.5 * c_z
+    return (
+        ((length, t - hy, length), (0.0, off + hy, 0.0)),
+        ((length, t + hy, length), (0.0, -off + hy, 0.0)),
+        ((length, length, t - hz), (0.0, 0.0, off + hz)),
+        ((length, length, t + hz), (0.0, 0.0, -off + hz)),
+    )
+
+
+def peg_terms(tcp_pos, peg_pos, peg_quat, box_pos, box_quat, grasped, length, hole_offset, hole_r):
+    """ManiSkill's reward terms, success and head-in-hole position from world poses (pure).
+
+    Returns a dict with ``reach``, ``grasp``, ``pre_insert``, ``insert`` (the weighted summands
+    of the dense reward), ``success``, ``head_in_hole`` (3) and ``dense``.
+    """
+    head = peg_pos + bm.rotate(jnp.array([length, 0.0, 0.0]), peg_quat)
+    hole_pos = box_pos + bm.rotate(jnp.concatenate([jnp.zeros(1), hole_offset]), box_quat)
+    goal_pos = hole_pos - bm.rotate(jnp.array([length, 0.0, 0.0]), box_quat)
+    h = bm.inv_rotate(head - hole_pos, box_quat)
+    success = (h[0] >= -0.015) & (jnp.abs(h[1]) <= hole_r) & (jnp.abs(h[2]) <= hole_r)
+
+    grasp_point = peg_pos + bm.rotate(jnp.array([-0.06, 0.0, 0.0]), peg_quat)
+    reach = 1.0 - jnp.tanh(4.0 * jnp.linalg.norm(tcp_pos - grasp_point))
+    g = grasped.astype(jnp.float32)
+    yz_head = jnp.linalg.norm(bm.inv_rotate(head - goal_pos, box_quat)[1:])
+    yz_peg = jnp.linalg.norm(bm.inv_rotate(peg_pos - goal_pos, box_quat)[1:])
+    pre = 3.0 * (1.0 - jnp.tanh(0.5 * (yz_head + yz_peg) + 4.5 * jnp.maximum(yz_head, yz_peg)))
+    pre_inserted = ((yz_head < 0.01) & (yz_peg < 0.01)).astype(jnp.float32)
+    ins = 5.0 * (1.0 - jnp.tanh(5.0 * jnp.linalg.norm(h)))
+    terms = {"reach": reach, "grasp": g, "pre_insert": pre * g, "insert": ins * g * pre_inserted}
+    dense = jnp.where(success, 10.0, sum(terms.values()))
+    return {**terms, "success": success, "head_in_hole": h, "dense": dense}
+
+
+def finger_forces(data: mjx.Data, pad: int, obj: int):
+    """Summed normal force (N) and force-weighted normal of the contacts of ``pad`` and ``obj``."""
+    con = data._impl.contact
+    mask = ((con.geom1 == pad) & (con.geom2 == obj)) | ((con.geom1 == obj) & (con.geom2 == pad))
+    rows = con.efc_address[:, None] + jnp.arange(4)[None, :]  # pyramidal condim-3 edges
+    force = jnp.sum(data._impl.efc_force[rows], axis=1) * mask * (con.dist < 0.0)
+    normal = jnp.sum(force[:, None] * con.frame[:, 0, :], axis=0)
+    return jnp.sum(force), normal
+
+
+def is_grasping(data: mjx.Data, idx: panda.PandaIndices, obj: int, max_angle_deg: float):
+    """Both pads press ``obj`` with >= 0.5 N along (within ``max_angle``) the closing axis."""
+    closing = data.xmat[idx.hand_body][:, 1]  # hand +y: the fingers' opening axis
+    cos_max = math.cos(math.radians(max_angle_deg))
+    ok = []
+    for pad in (idx.left_pad, idx.right_pad):
+        f, n = finger_forces(data, pad, obj)
+        cos = jnp.abs(n @ closing) / (jnp.linalg.norm(n) + 1e-9)
+        ok.append((f >= 0.5) & (cos >= cos_max))
+    return ok[0] & ok[1]
+
+
+class PegInsertion(MjxTask):
+    """PegInsertionSide-v1: insert the peg's head into the side hole of the box (100 steps)."""
+
+    name = "peg_insertion"
+    goal = "The peg is fully inserted into the hole"
+    camera = "render_camera"
+    config_class = PegInsertionConfig
+
+    def __init__(self, config: PegInsertionConfig = PegInsertionConfig()):
+        super().__init__(config)
+        m = self._mj_model
+        self.idx = panda.PandaIndices.from_model(m)
+        self.peg_geom = m.geom("peg").id
+        self.peg_qpos = int(m.jnt_qposadr[m.joint("peg_joint").id])
+        self.peg_dof = int(m.jnt_dofadr[m.joint("peg_joint").id])
+        self.box_mocap = int(m.body_mocapid[m.body("box").id])
+
+    # -- model -----------------------------------------------------------------------------
+    def _build_mj_model(self) -> mujoco.MjModel:
+        c: PegInsertionConfig = self._config
+        spec = panda.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        scene.add_table_scene(spec)
+        length, r = c.peg_half_length, c.peg_half_width
+        peg = spec.worldbody.add_body(name="peg", pos=(0.0, -0.15, r))
+        peg.add_freejoint(name="peg_joint")
+        peg.mass = DENSITY * 8 * length * r * r
+        peg.inertia = peg.mass / 3 * np.array([2 * r * r, length**2 + r * r, length**2 + r * r])
+        peg.ipos, peg.iquat = (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+        peg.explicitinertial = True
+        fr = (scene.DEFAULT_FRICTION, 0.005, 0.0001)
+        peg.add_geom(name="peg", type=mujoco.mjtGeom.mjGEOM_BOX, size=(length, r, r), group=3,
+                     friction=fr, density=0.0, rgba=(0, 0, 0, 0), **scene.VISUAL_BITS)
+        for nm, sx, rgba in (("peg_head", 1, HEAD_RGBA), ("peg_tail", -1, TAIL_RGBA)):
+            peg.add_geom(name=nm, type=mujoco.mjtGeom.mjGEOM_BOX, size=(length / 2, r, r),
+                         pos=(sx * length / 2, 0, 0), rgba=rgba, density=0.0, group=0,
+                         **scene.VISUAL_BITS)
+        box = spec.worldbody.add_body(name="box", pos=(0.0, 0.3, length), mocap=True)
+        walls = box_walls(length, r, c.clearance, *c.hole_offset)
+        for k, (size, pos) in enumerate(walls):
+            box.add_geom(name=f"box_wall{k}", type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=pos,
+                         rgba=BOX_RGBA, friction=fr, group=0, **scene.VISUAL_BITS)
+        box.add_site(name="hole", pos=(0.0, *c.hole_offset), size=(0.005, 0, 0), group=4)
+        scene.add_camera(spec, "render_camera", (0.5, -0.5, 0.8), (0.05, -0.1, 0.4), 1.0)
+        scene.add_camera(spec, "base_camera", (0.0, -0.3, 0.2), (0.0, 0.0, 0.1), math.pi / 2)
+
+        # Explicit pairs only: every other geom collides with nothing.
+        for g in spec.geoms:
+            g.contype, g.conaffinity = 0, 0
+        pairs = [(p, "peg", PAD_PEG_FRICTION) for p in ("left_pad", "right_pad")]
+        pairs += [("peg", f"box_wall{k}", scene.DEFAULT_FRICTION) for k in range(4)]
+        pairs += [("peg", "table_top", scene.DEFAULT_FRICTION)]
+        pairs += [(p, "table_top", PAD_PEG_FRICTION) for p in ("left_pad", "right_pad")]
+        for g1, g2, mu in pairs:
+            spec.add_pair(name=f"{g1}-{g2}", geomname1=g1, geomname2=g2, condim=3,
+                          friction=(mu, mu, 0.005, 0.0001, 0.0001), solref=PAIR_SOLREF,
+                          solimp=PAIR_SOLIMP)
+        stiffen_panda(spec)
+        return spec.compile()
+
+    # -- Env API -----------------------------------------------------------------------------
+    @property
+    def action_size(self) -> int:
+        """pd_joint_delta_pos: 7 arm deltas + 1 gripper."""
+        return panda.ACTION_SIZE
+
+    def reset(self, rng: jax.Array) -> State:
+        """Sample robot, peg and box poses (ManiSkill's distributions) and return the state."""
+        c: PegInsertionConfig = self._config
+        k_robot, k_peg, k_pyaw, k_box, k_byaw = jax.random.split(rng, 5)
+        robot_q = panda.rest_qpos(k_robot, c.robot_init_qpos_noise, j7=-math.pi / 4)
+        peg_xy = jax.random.uniform(k_peg, (2,), minval=jnp.array(c.peg_xy_low),
+                                    maxval=jnp.array(c.peg_xy_high))
+        peg_yaw = jax.random.uniform(k_pyaw, (), minval=c.peg_yaw_range[0],
+                                     maxval=c.peg_yaw_range[1])
+        box_xy = jax.random.uniform(k_box, (2,), minval=jnp.array(c.box_xy_low),
+                                    maxval=jnp.array(c.box_xy_high))
+        box_yaw = jax.random.uniform(k_byaw, (), minval=c.box_yaw_range[0],
+                                     maxval=c.box_yaw_range[1])
+        qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(robot_q)
+        peg_pose = jnp.concatenate([peg_xy, jnp.array([c.peg_half_width]), _yaw_quat(peg_yaw)])
+        qpos = qpos.at[self.peg_qpos:self.peg_qpos + 7].set(peg_pose)
+        data = mjx.make_data(self._mjx_model)
+        data = data.replace(
+            qpos=qpos,
+            ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]),
+            mocap_pos=data.mocap_pos.at[self.box_mocap].set(
+                jnp.concatenate([box_xy, jnp.array([c.peg_half_length])])),
+            mocap_quat=data.mocap_quat.at[self.box_mocap].set(_yaw_quat(box_yaw)),
+        )
+        data = mjx.forward(self._mjx_model, data)
+        obs, terms = self._observe(data)
+        metrics = {f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS}
+        metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
+                       nan=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
+                       bad_action=jnp.float32(0.0))
+        state = State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics,
+                      {"dense": terms["dense"], "normalized": terms["dense"] / 10.0})
+        return nan_guard(state)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
+        action, bad = panda.sanitize_action(action, self.action_size)
+        data = state.pipeline_state
+        ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(self.idx.qpos)], action)
+        data = self.physics_step(data, ctrl)
+        obs, terms = self._observe(data)
+        metrics = dict(state.metrics)
+        metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS})
+        success = terms["success"].astype(jnp.float32)
+        metrics.update(success=success, fail=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
+                       bad_action=bad.astype(jnp.float32))
+        info = dict(state.info, dense=terms["dense"], normalized=terms["dense"] / 10.0)
+        state = state.replace(pipeline_state=data, obs=obs, reward=terms["dense"] / 10.0,
+                              done=success, metrics=metrics, info=info)
+        return nan_guard(state)
+
+    def make_oracle(self):
+        """The scripted solver (``rzjax.tasks.peg_oracle``)."""
+        from rzjax.tasks.peg_oracle import oracle
+
+        return oracle(self)
+
+    # -- task quantities ---------------------------------------------------------------------
+    def poses(self, data: mjx.Data) -> dict:
+        """World poses the reward and oracle use: tcp, peg (pos, quat), box (pos, quat)."""
+        q = data.qpos[self.peg_qpos:self.peg_qpos + 7]
+        return {
+            "tcp_pos": data.site_xpos[self.idx.tcp_site],
+            "peg_pos": q[:3],
+            "peg_quat": q[3:] / jnp.linalg.norm(q[3:]),
+            "box_pos": data.mocap_pos[self.box_mocap],
+            "box_quat": data.mocap_quat[self.box_mocap],
+        }
+
+    def terms(self, data: mjx.Data) -> dict:
+        """Reward terms, success and head position in the hole frame for ``data``."""
+        c: PegInsertionConfig = self._config
+        p = self.poses(data)
+        grasped = is_grasping(data, self.idx, self.peg_geom, 20.0)
+        return peg_terms(p["tcp_pos"], p["peg_pos"], p["peg_quat"], p["box_pos"], p["box_quat"],
+                         grasped, c.peg_half_length, jnp.asarray(c.hole_offset),
+                         c.peg_half_width + c.clearance)
+
+    def _observe(self, data: mjx.Data):
+        c: PegInsertionConfig = self._config
+        p = self.poses(data)
+        terms = self.terms(data)
+        hole_pos = data.site_xpos[self._mj_model.site("hole").id]
+        obs = jnp.concatenate([
+            data.qpos[jnp.asarray(self.idx.qpos)],
+            data.qvel[jnp.asarray(self.idx.dof)],
+            panda.tcp_pose(data, self.idx),
+            p["peg_pos"], p["peg_quat"],
+            jnp.array([c.peg_half_length, c.peg_half_width, c.peg_half_width]),
+            hole_pos, p["box_quat"],
+            jnp.array([c.peg_half_width + c.clearance]),
+        ]).astype(jnp.float32)
+        return obs, terms
+
+    def progress(self, state: State) -> jax.Array:
+        """0.5 approach (head to hole entrance) + 0.5 insertion depth, in [0, 1]."""
+        c: PegInsertionConfig = self._config
+        h = self.terms(state.pipeline_state)["head_in_hole"]
+        length, hole_r = c.peg_half_length, c.peg_half_width + c.clearance
+        inside = (jnp.abs(h[1]) <= hole_r) & (jnp.abs(h[2]) <= hole_r)
+        depth = jnp.clip((h[0] + length) / (length - 0.015), 0.0, 1.0) * inside
+        to_entrance = jnp.linalg.norm(h - jnp.array([-length, 0.0, 0.0]))
+        approach = jnp.clip(1.0 - to_entrance / APPROACH_SCALE, 0.0, 1.0)
+        approach = jnp.where(depth > 0, 1.0, approach)
+        return (0.5 * approach + 0.5 * depth).astype(jnp.float32)
+
+
+def stiffen_panda(spec: mujoco.MjSpec, armature: float = PANDA_ARMATURE) -> None:
+    """Give every Panda joint ``armature`` so contacts hold against its implicit PD damping."""
+    for name in panda.JOINTS:
+        spec.joint(name).armature = armature
+
+
+def _yaw_quat(yaw: jax.Array) -> jax.Array:
+    half = 0.5 * yaw
+    return jnp.stack([jnp.cos(half), 0.0 * half, 0.0 * half, jnp.sin(half)])

@@ -1,0 +1,97 @@
+"""Scripted PegInsertionSide solver: grasp the peg, carry it in front of the hole, push it in.
+
+Pure JAX through the task's own 8-D pd_joint_delta_pos action. A phase counter in the oracle
+state walks through: 0 above the grasp point, 1 descend, 2 close, 3 lift, 4 align the peg with
+the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the wanted TCP pose
+is the wanted peg pose composed with the measured peg-to-TCP transform, so slip in the hand is
+corrected every step.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from brax import math as bm
+from rzjax.tasks.base import Oracle
+from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
+
+GRASP_OFFSET = 0.045  # grasp this far from the peg centre toward the tail
+PRE_GRASP_HEIGHT = 0.08
+STANDOFF = 0.025  # head stops this far before the entrance while aligning
+# (max steps, max TCP metres per step) of each phase
+PHASE_LIMITS = ((30, 0.05), (10, 0.03), (7, 0.02), (8, 0.03), (35, 0.04), (60, 0.012))
+
+
+def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
+    """TCP frame pointing down with the closing axis across the peg (nearest of two signs)."""
+    y = peg_mat[:, 1] * jnp.where(peg_mat[:, 1] @ cur_mat[:, 1] < 0, -1.0, 1.0)
+    y = y.at[2].set(0.0)
+    y = y / jnp.linalg.norm(y)
+    z = jnp.array([0.0, 0.0, -1.0])
+    return jnp.stack([jnp.cross(y, z), y, z], axis=1)
+
+
+def oracle(task) -> Oracle:
+    """The scripted solver of a ``PegInsertion`` task instance."""
+    cfg = task.config
+    length = cfg.peg_half_length
+    hole_off = jnp.concatenate([jnp.zeros(1), jnp.asarray(cfg.hole_offset, jnp.float32)])
+
+    def init(state):
+        return {"phase": jnp.int32(0), "t": jnp.int32(0)}
+
+    def act(ostate, state):
+        data = state.pipeline_state
+        p = task.poses(data)
+        tcp_pos = p["tcp_pos"]
+        tcp_mat = data.site_xmat[task.idx.tcp_site].reshape(3, 3)
+        peg_mat = bm.quat_to_3x3(p["peg_quat"])
+        box_mat = bm.quat_to_3x3(p["box_quat"])
+        hole = p["box_pos"] + box_mat @ hole_off
+        x_box = box_mat[:, 0]
+        phase, t = ostate["phase"], ostate["t"]
+
+        grasp = p["peg_pos"] - GRASP_OFFSET * peg_mat[:, 0]
+        grasp_mat = _top_down(peg_mat, tcp_mat)
+
+        # Peg-servo targets: wanted peg pose -> wanted TCP pose via the measured grasp.
+        def via_peg(peg_pos_des, peg_mat_des):
+            rel = peg_mat_des @ peg_mat.T
+            return peg_pos_des + rel @ (tcp_pos - p["peg_pos"]), rel @ tcp_mat
+
+        lift_pos = p["peg_pos"].at[2].set(jnp.maximum(hole[2], p["peg_pos"][2]))
+        lift = via_peg(lift_pos, peg_mat)
+        pre_peg = hole - (2 * length + STANDOFF) * x_box
+        align = via_peg(pre_peg, box_mat)
+        insert = via_peg(hole - (length - 0.01) * x_box, box_mat)
+
+        targets_pos = jnp.stack([grasp + jnp.array([0, 0, PRE_GRASP_HEIGHT]), grasp, grasp,
+                                 lift[0], align[0], insert[0]])
+        targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, lift[1], align[1], insert[1]])
+        # Close over four steps: slamming the pads at full PD speed can eject the peg in MJX.
+        grip = jnp.where(phase > 2, -1.0, jnp.where(phase == 2, 1.0 - 0.5 * t, 1.0))
+        max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
+        action = pose_step_action(task.mjx_model, data, task.idx, targets_pos[phase],
+                                  targets_mat[phase], grip, max_dp=max_dp, max_dr=0.3)
+
+        # Phase transitions from measured errors, with per-phase time limits.
+        err = jnp.linalg.norm(targets_pos[phase] - tcp_pos)
+        rot_err = jnp.linalg.norm(mat_to_rotvec(targets_mat[phase] @ tcp_mat.T))
+        head = p["peg_pos"] + length * peg_mat[:, 0]
+        h_pre = box_mat.T @ (head - (hole - STANDOFF * x_box))
+        tilt = jnp.linalg.norm(mat_to_rotvec(box_mat @ peg_mat.T))
+        done = jnp.stack([
+            (err < 0.015) & (rot_err < 0.1),
+            err < 0.006,
+            t >= 6,
+            p["peg_pos"][2] > hole[2] - 0.02,
+            (jnp.linalg.norm(h_pre) < 0.004) & (tilt < 0.05),
+            jnp.array(False),
+        ])[phase]
+        limit = jnp.asarray([lim[0] for lim in PHASE_LIMITS])[phase]
+        advance = (done | (t >= limit)) & (phase < 5)
+        new = {"phase": jnp.where(advance, phase + 1, phase),
+               "t": jnp.where(advance, 0, t + 1).astype(jnp.int32)}
+        return action, new
+
+    return Oracle(init, act)
