@@ -35,8 +35,10 @@ Deviations from ManiSkill (documented for the README):
   cylinders) is below ``contact_height`` (5 mm), and a *knee contact* is the same test on the
   four knee-drive cylinders (``*_KFE`` links). Neither collides physically, so a fallen robot
   sinks into the ground; the episode has ended by then.
-* **Physics step** 0.01 s as PhysX (5 substeps per control step), implicitfast, 4 Newton
-  iterations, 5 line-search iterations; fewer iterations make the light-gravity stance bounce.
+* **Physics step** 0.0125 s (4 substeps per 0.05 s control step; PhysX used 0.01 s),
+  implicitfast, 4 Newton iterations, 3 line-search iterations. The fewest that stay stable:
+  at 0.025 s or with 2 Newton iterations the light-gravity stance bounces and the gait fails;
+  0.01 s / 5 line-search iterations give the same oracle results at 25 % more cost.
 * Gravity follows ManiSkill (only the base link's 6.222 kg is pulled down, ``anymal.py``).
 """
 
@@ -76,9 +78,9 @@ class AnymalReachConfig(TaskConfig):
     """AnymalC-Reach-v1 constants (ManiSkill section 6)."""
 
     episode_length: int = 200
-    sim_dt: float = 0.01
+    sim_dt: float = 0.0125  # 4 substeps per control step (PhysX: 0.01 s)
     solver_iterations: int = 4
-    ls_iterations: int = 5
+    ls_iterations: int = 3
     action_scale: float = 0.225  # rad per unit action (13.5 / 60, Omni Isaac Gym's scale)
     goal_x_range: tuple[float, float] = (2.0, 3.0)
     goal_y_range: tuple[float, float] = (-1.0, 1.0)

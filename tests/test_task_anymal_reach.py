@@ -81,7 +81,7 @@ def test_model_and_spaces(task):
     m = task.mj_model
     assert task.action_size == 12 and task.observation_size == 35
     assert task.episode_length == 200 and task.dt == pytest.approx(0.05)
-    assert task.config.n_substeps == 5 and m.opt.timestep == pytest.approx(0.01)
+    assert task.config.n_substeps == 4 and m.opt.timestep == pytest.approx(0.0125)
     assert task.goal == "The quadruped robot is at the target position"
     assert m.camera(task.camera).id >= 0 and m.camera("base_camera").id >= 0
     assert m.body_subtreemass[m.body("base").id] == pytest.approx(52.13, abs=0.05)
@@ -186,3 +186,22 @@ def test_success_and_fail_on_placed_states(task):
     assert base_low > knee_low + 0.02
     kneel = _placed(task, 0.0, 0.0, anymal.STANDING_HEIGHT - knee_low - 0.01)
     assert float(kneel["knee_contact"]) == -1.0 and not bool(kneel["fail"])
+
+
+def test_nan_physics_ends_the_episode(task):
+    data = _placed_data(task, 0.0, 0.0, anymal.STANDING_HEIGHT)
+    data = data.replace(qpos=data.qpos.at[0].set(jnp.nan))
+    state = task._state(data, task.terms(data), {}, {"initial_distance": 2.5}, jnp.float32(0.0))
+    assert float(state.done) == 1.0 and float(state.metrics["nan"]) == 1.0
+    assert float(state.reward) == 0.0 and np.isfinite(np.asarray(state.obs)).all()
+
+
+def test_cached_model_needs_no_package(task, monkeypatch):
+    from rzjax.tasks import cache
+
+    def missing():
+        raise FileNotFoundError("example-robot-data is not installed")
+
+    monkeypatch.setattr(cache, "example_robot_data_dir", missing)
+    m = mujoco.MjModel.from_xml_string(anymal.anymal_xml())  # served from the cache
+    assert m.nu == 12 and m.ngeom == task.mj_model.ngeom - 2  # task adds ground + goal
