@@ -32,16 +32,24 @@ def materialize(fn, runtime_scalar, *args):
     XLA drops `optimization_barrier` before fusion and would otherwise fuse a whole ray cast
     into each of its consumers (e.g. every gather indexed by the hit id) and repeat it there.
     Fusion never crosses a while loop, so `fn` runs in a loop whose single trip XLA cannot
-    prove: the bound is `runtime_scalar == runtime_scalar`, a float from the frame's data
-    (NaN data renders nothing, which is no worse than rendering NaN poses).
+    prove: the bound is `runtime_scalar == runtime_scalar`, a float from the frame's data (NaN
+    data renders nothing, no worse than rendering NaN poses). The small float inputs get
+    `+ 0.0 * i` (i: the loop counter, not folded for floats) so loop-invariant code motion
+    cannot hoist `fn` out of the loop again.
     """
     out_shape = jax.eval_shape(fn, *args)
     init = jax.tree_util.tree_map(lambda s: jnp.zeros(s.shape, s.dtype), out_shape)
     trips = (runtime_scalar == runtime_scalar).astype(jnp.int32)
 
+    def tie(x, zero):
+        small_float = isinstance(x, jax.Array) and x.dtype == jnp.float32 and x.size <= 4096
+        return x + zero if small_float else x
+
     def body(carry):
         i, _ = carry
-        return i + 1, fn(*args)
+        zero = i.astype(jnp.float32) * 0.0
+        tied = jax.tree_util.tree_map(lambda x: tie(x, zero), args)
+        return i + 1, fn(*tied)
 
     _, out = jax.lax.while_loop(lambda c: c[0] < trips, body, (jnp.int32(0), init))
     return out
