@@ -24,9 +24,9 @@ Choices (ManiSkill constants from maniskill_tasks.md §6.2 / §11):
   2.0 and the ground's 0.3 (MuJoCo takes the max of the pair, and the floor keeps 0.3).
   Base and knee contacts are not simulated; the task detects them geometrically
   (``BASE_GEOMS`` / ``KNEE_GEOMS`` lowest points at the floor).
-- Visuals: the URDF's collision primitives, cylinders turned into capsules (the ray-cast
-  renderer has no cylinders), coloured like ANYmal C (red shell and thighs, grey drives,
-  black shanks and feet).
+- Visuals: the URDF's collision primitives, cylinders turned into capsules (``mjx.ray``
+  has no cylinders, and capsules are the cheaper ray test), coloured like ANYmal C (red shell
+  and thighs, grey drives, black shanks and feet).
 """
 
 from __future__ import annotations

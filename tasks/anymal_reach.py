@@ -32,8 +32,8 @@ Deviations from ManiSkill (documented for the README):
 * **Contacts.** Only the foot spheres collide (with the ground; friction 1.15 = PhysX's average
   of 2.0 and 0.3). ManiSkill's "net contact force > 1 N" tests are replaced by geometry: the
   base is *fallen* when the lowest point of any base-link collision primitive (box and four
-  cylinders) is below ``contact_height`` (5 mm), and a *knee contact* is the same test on the
-  four knee-drive cylinders (``*_KFE`` links). Neither collides physically, so a fallen robot
+  capsules) is below ``contact_height`` (5 mm), and a *knee contact* is the same test on the
+  four knee-drive capsules (``*_KFE`` links). Neither collides physically, so a fallen robot
   sinks into the ground; the episode has ended by then.
 * **Physics step** 0.0125 s (4 substeps per 0.05 s control step; PhysX used 0.01 s),
   implicitfast, 4 Newton iterations, 3 line-search iterations. The fewest that stay stable:
@@ -218,8 +218,10 @@ class AnymalReach(MjxTask):
 
     def progress(self, state: State) -> jax.Array:
         """1 - distance / initial distance, clipped to [0, 1]."""
-        d = self.terms(state.pipeline_state)["distance"]
-        d0 = state.info["initial_distance"]
+        data = state.pipeline_state
+        d = self.terms(data)["distance"]
+        # Episodes start at base xy = 0, so |goal| is d_0 even where a wrapper dropped the info.
+        d0 = state.info.get("initial_distance", jnp.linalg.norm(self.goal_xy(data)))
         return jnp.clip(1.0 - d / jnp.maximum(d0, 1e-6), 0.0, 1.0).astype(jnp.float32)
 
     # -- task quantities ---------------------------------------------------------------------
