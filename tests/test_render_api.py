@@ -107,14 +107,14 @@ def test_batched_equals_one_by_one_and_vmap(lit):
     assert not np.array_equal(batch.segmentation[0], batch.segmentation[2])
 
 
-def test_mjx_forward_data_renders_like_mjdata(lit):
+def test_mjx_data_renders_like_mjdata(lit):
     model, data, scene = lit
-    mx = mjx.put_model(model)
-    dx = jax.jit(mjx.forward)(mx, mjx.put_data(model, mujoco.MjData(model)))
+    dx = mjx.put_data(model, data)  # an mjx.Data (JAX impl): no light_xpos, 3x3 xmat
     opts = rz.RenderOptions(shadows=False)
     a = rz.render(scene, dx, "front", S, S, opts, segmentation=True)
     b = rz.render(scene, data, "front", S, S, opts, segmentation=True)
     np.testing.assert_array_equal(a.segmentation, b.segmentation)
+    assert np.abs(np.asarray(a.rgb, int) - np.asarray(b.rgb, int)).max() <= 1
 
 
 def test_lookat_camera_matches_mjcf_camera(lit):
