@@ -62,6 +62,11 @@ class PointMass(Env):
         return d.replace(qvel=qvel, qpos=d.qpos + dt * qvel, time=d.time + dt)
 
     @property
+    def episode_length(self) -> int:
+        """Control steps per episode."""
+        return 50
+
+    @property
     def observation_size(self) -> int:
         """qpos, qvel, target."""
         return 6

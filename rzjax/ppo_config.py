@@ -1,0 +1,117 @@
+"""Per-task Brax PPO hyperparameters, starting from ManiSkill's PPO baselines.
+
+Sources (../shared/reference/maniskill_tasks.md §7): ``ppo.py`` defaults (gamma 0.8, GAE lambda
+0.9, lr 3e-4, clip 0.2, max grad norm 0.5, vf coef 0.5, entropy 0, 32 minibatches, actor and
+critic MLPs 3x256) and the official ``baselines.sh`` runs (num_envs, num_steps = our
+``unroll_length``, 8 update epochs, per-task gamma / lambda). ManiSkill takes one rollout of
+``num_steps`` from every env per update, so ``batch_size * num_minibatches = num_envs``.
+Total steps default to the README "tested example" budgets where they exist (tuned for wall
+time), else the baselines' totals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Brax ``ppo.train`` keyword arguments we set (plus network sizes and eval envs)."""
+
+    num_timesteps: int = 10_000_000
+    num_envs: int = 1024
+    unroll_length: int = 16
+    num_minibatches: int = 32
+    num_updates_per_batch: int = 8
+    batch_size: int | None = None  # None: num_envs // num_minibatches (one rollout per update)
+    discounting: float = 0.8
+    gae_lambda: float = 0.9
+    learning_rate: float = 3e-4
+    entropy_cost: float = 0.0
+    clipping_epsilon: float = 0.2
+    max_grad_norm: float | None = 0.5
+    vf_loss_coefficient: float = 0.5
+    normalize_observations: bool = True
+    reward_scaling: float = 1.0
+    num_evals: int = 20
+    num_eval_envs: int = 16
+    policy_hidden: tuple[int, ...] = (256, 256, 256)
+    value_hidden: tuple[int, ...] = (256, 256, 256)
+
+    @property
+    def resolved_batch_size(self) -> int:
+        """``batch_size``, derived when unset."""
+        if self.batch_size is not None:
+            return self.batch_size
+        return max(1, self.num_envs // self.num_minibatches)
+
+    @property
+    def env_steps_per_update(self) -> int:
+        """Env steps collected per PPO training step."""
+        return self.resolved_batch_size * self.num_minibatches * self.unroll_length
+
+    def validate(self, device_count: int = 1) -> None:
+        """Raise ValueError naming the problem if Brax would reject these settings."""
+        bs, mb, n = self.resolved_batch_size, self.num_minibatches, self.num_envs
+        if min(n, mb, bs, self.unroll_length, self.num_updates_per_batch) < 1:
+            raise ValueError("num_envs, num_minibatches, batch_size, unroll_length and "
+                             "num_updates_per_batch must all be >= 1")
+        if (bs * mb) % n:
+            raise ValueError(
+                f"batch_size*num_minibatches = {bs}*{mb} = {bs * mb} must be a multiple of "
+                f"num_envs = {n} (Brax collects whole rollouts of all envs); pick num_envs as a "
+                f"multiple of num_minibatches, or set batch_size / num_minibatches"
+            )
+        if n % device_count:
+            raise ValueError(f"num_envs = {n} must be divisible by the {device_count} devices")
+        if self.num_evals < 2:
+            raise ValueError(f"num_evals = {self.num_evals} must be >= 2 (initial + >= 1 epoch)")
+
+    def brax_kwargs(self) -> dict:
+        """The ``ppo.train`` keyword arguments (no env, wrappers or callbacks)."""
+        return dict(
+            num_timesteps=self.num_timesteps, num_envs=self.num_envs,
+            unroll_length=self.unroll_length, num_minibatches=self.num_minibatches,
+            num_updates_per_batch=self.num_updates_per_batch,
+            batch_size=self.resolved_batch_size, discounting=self.discounting,
+            gae_lambda=self.gae_lambda, learning_rate=self.learning_rate,
+            entropy_cost=self.entropy_cost, clipping_epsilon=self.clipping_epsilon,
+            max_grad_norm=self.max_grad_norm, vf_loss_coefficient=self.vf_loss_coefficient,
+            normalize_observations=self.normalize_observations,
+            reward_scaling=self.reward_scaling, num_evals=self.num_evals,
+        )
+
+
+_TASKS: dict[str, PPOConfig] = {
+    # baselines.sh: 4096 envs, num_steps 4, 8 epochs, 32 mb (50M); README example: 2M steps.
+    "push_cube": PPOConfig(num_timesteps=2_000_000, num_envs=4096, unroll_length=4),
+    # baselines.sh: 4096 envs, num_steps 16; examples.sh: 25M steps.
+    "stack_cube": PPOConfig(num_timesteps=25_000_000, num_envs=4096, unroll_length=16),
+    # baselines.sh: 2048 envs, num_steps 16, gamma 0.97, lambda 0.95, 75M steps.
+    "peg_insertion": PPOConfig(num_timesteps=75_000_000, num_envs=2048, unroll_length=16,
+                               discounting=0.97, gae_lambda=0.95),
+    # baselines.sh: 1024 envs, num_steps 16; examples.sh: 10M steps.
+    "open_drawer": PPOConfig(num_timesteps=10_000_000, num_envs=1024, unroll_length=16),
+    # baselines.sh: 4096 envs, num_steps 16, gamma 0.99, lambda 0.95; examples.sh: 25M steps.
+    "anymal_reach": PPOConfig(num_timesteps=25_000_000, num_envs=4096, unroll_length=16,
+                              discounting=0.99, gae_lambda=0.95),
+    # rzjax.reward.toy.PointMass (CLI test fixture, not a ManiSkill task).
+    "point_mass": PPOConfig(num_timesteps=200_000, num_envs=256, unroll_length=10,
+                            num_minibatches=8, num_updates_per_batch=4),
+}
+
+
+def names() -> list[str]:
+    """Tasks with a PPO configuration."""
+    return sorted(_TASKS)
+
+
+def ppo_config(task: str, **overrides) -> PPOConfig:
+    """The PPO config of ``task`` with keyword overrides (unknown task/field -> ValueError)."""
+    if task not in _TASKS:
+        raise ValueError(f"no PPO config for task {task!r}; valid: {', '.join(names())}")
+    valid = {f.name for f in dataclasses.fields(PPOConfig)}
+    unknown = sorted(set(overrides) - valid)
+    if unknown:
+        raise ValueError(f"unknown PPO field(s) {unknown}; valid: {', '.join(sorted(valid))}")
+    return dataclasses.replace(_TASKS[task], **overrides)
