@@ -206,4 +206,12 @@ def _build_xml() -> str:
 
 def anymal_xml() -> str:
     """The robot's MJCF text (cached; built from example-robot-data on a cache miss)."""
-    return cache.cached_xml(MODEL_KEY, _build_xml)
+    try:
+        return cache.cached_xml(MODEL_KEY, _build_xml)
+    except FileNotFoundError:
+        # Two processes (pytest -n 2) building the entry at once share one ".tmp" name in
+        # cache.cached_xml; the loser's rename fails although the entry now exists.
+        path = cache.cache_dir() / f"{MODEL_KEY}.xml"
+        if path.is_file():
+            return path.read_text()
+        raise
