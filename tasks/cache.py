@@ -39,7 +39,8 @@ def cached_xml(key: str, build: Callable[[], str]) -> str:
         return path.read_text()
     xml = build()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    # per-process temp name: parallel test workers may build the same entry at once
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(xml)
     tmp.replace(path)
     return xml
