@@ -34,8 +34,9 @@ def reference(hf_model):
 
 def _assert_matches(loaded, reference):
     px, tok, (ref_img, ref_txt, ref_logits) = reference
-    img = clip.encode_image(loaded.params, jnp.asarray(px), loaded.config)
-    txt = clip.encode_text(loaded.params, jnp.asarray(tok), loaded.config)
+    cfg = loaded.config
+    img = jax.jit(lambda p, x: clip.encode_image(p, x, cfg))(loaded.params, jnp.asarray(px))
+    txt = jax.jit(lambda p, t: clip.encode_text(p, t, cfg))(loaded.params, jnp.asarray(tok))
     np.testing.assert_allclose(img, ref_img, atol=1e-4, rtol=0)
     np.testing.assert_allclose(txt, ref_txt, atol=1e-4, rtol=0)
     np.testing.assert_allclose(clip.logits(loaded.params, img, txt), ref_logits, atol=1e-4, rtol=0)

@@ -64,8 +64,8 @@ def test_unrolled_and_scanned_agree():
     cfg = clip.get_config("tiny")
     params = clip.init_params(cfg, jax.random.PRNGKey(0))
     px = jax.random.normal(jax.random.PRNGKey(1), (2, 32, 32, 3))
-    a = clip.encode_image(params, px, cfg)
-    b = clip.encode_image(params, px, cfg, unroll=True)
+    a = jax.jit(lambda p, x: clip.encode_image(p, x, cfg))(params, px)
+    b = jax.jit(lambda p, x: clip.encode_image(p, x, cfg, unroll=True))(params, px)
     np.testing.assert_allclose(a, b, atol=1e-6)
 
 
@@ -74,13 +74,14 @@ def test_jit_vmap_and_norms():
     params, cfg, tok = loaded
     frames = jax.random.randint(jax.random.PRNGKey(0), (3, 2, 40, 48, 3), 0, 256).astype(jnp.uint8)
     per_batch = jax.jit(jax.vmap(lambda f: clip.embed_frames(params, f, cfg)))(frames)
-    flat = clip.embed_frames(params, frames.reshape(6, 40, 48, 3), cfg)
+    flat = jax.jit(lambda p, f: clip.embed_frames(p, f, cfg))(params, frames.reshape(6, 40, 48, 3))
     assert per_batch.shape == (3, 2, cfg.embed_dim) and per_batch.dtype == jnp.float32
     np.testing.assert_allclose(per_batch.reshape(6, -1), flat, atol=1e-5)
     np.testing.assert_allclose(np.linalg.norm(flat, axis=-1), 1.0, atol=1e-5)
     ids = jnp.asarray(tok(["a photo of a cat", "a dog"]))
     txt = jax.jit(jax.vmap(lambda t: clip.encode_text(params, t[None], cfg)[0]))(ids)
-    np.testing.assert_allclose(txt, clip.encode_text(params, ids, cfg), atol=1e-5)
+    np.testing.assert_allclose(txt, jax.jit(lambda p, t: clip.encode_text(p, t, cfg))(params, ids),
+                               atol=1e-5)
     lg = clip.logits(params, flat, txt)
     assert lg.shape == (6, 2)
     np.testing.assert_allclose(lg, np.exp(params["logit_scale"]) * flat @ txt.T, atol=1e-4)
@@ -119,8 +120,36 @@ def test_configs_and_labels():
     tiny = clip.tiny_random()
     assert tiny.config.random_fixture
     assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in clip.describe(tiny.config)
+    assert tiny.config.label == clip.describe(tiny.config)
     assert "RANDOM" not in clip.describe(b32)
     assert hash(b32) == hash(dataclasses.replace(b32))  # usable as a static jit argument
     assert clip.CLIPConfig.from_dict(b32.to_dict()) == b32
     with pytest.raises(ValueError, match="unknown CLIPConfig keys"):
         clip.CLIPConfig.from_dict({**b32.to_dict(), "width": 1})
+
+
+def test_attention_auto_resolves_per_backend():
+    from rzjax.clip.layers import resolve_attention
+
+    expected = "cudnn" if jax.default_backend() == "gpu" else "xla"
+    assert resolve_attention("auto", jnp.bfloat16) == expected
+    assert resolve_attention("auto", jnp.float32) == "xla"
+    assert resolve_attention("xla", jnp.bfloat16) == "xla"
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(jax.default_backend() != "gpu", reason="cuDNN flash attention needs a GPU")
+def test_cudnn_attention_matches_xla_on_gpu():
+    cfg = clip.get_config("ViT-B-32")
+    params = clip.init_params(cfg, jax.random.PRNGKey(0))
+    px = jax.random.normal(jax.random.PRNGKey(1), (16, 224, 224, 3))
+    tok = jnp.asarray(random_tokens(16, seed=3))
+    ref_img = clip.encode_image(params, px, cfg, jnp.float32, attention="xla")
+    ref_txt = clip.encode_text(params, tok, cfg, jnp.float32, attention="xla")
+    for impl in ("cudnn", "xla"):
+        img = jax.jit(lambda p, x, i=impl: clip.encode_image(p, x, cfg, jnp.bfloat16,
+                                                             attention=i))(params, px)
+        txt = jax.jit(lambda p, t, i=impl: clip.encode_text(p, t, cfg, jnp.bfloat16,
+                                                            attention=i))(params, tok)
+        assert float(jnp.min(jnp.sum(img * ref_img, -1))) >= 0.999, impl
+        assert float(jnp.min(jnp.sum(txt * ref_txt, -1))) >= 0.999, impl

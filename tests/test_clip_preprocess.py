@@ -35,7 +35,7 @@ def test_matches_clip_image_processor(processor):
     for i, (h, w) in enumerate(SIZES):
         imgs = _images(h, w, i)
         ref = processor(images=imgs, return_tensors="np")["pixel_values"].transpose(0, 2, 3, 1)
-        ours = np.asarray(clip.preprocess(np.stack(imgs), CFG))
+        ours = np.asarray(jax.jit(lambda f: clip.preprocess(f, CFG))(np.stack(imgs)))
         assert ours.shape == (2, 224, 224, 3) and ours.dtype == np.float32
         diff = np.abs(ours - ref)
         # Same kernel and pass order as PIL; only fixed-point rounding ties differ by one level.

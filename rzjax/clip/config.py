@@ -55,6 +55,11 @@ class CLIPConfig:
         """Vision sequence length including the class token."""
         return self.grid**2 + 1
 
+    @property
+    def label(self) -> str:
+        """Name to log; says RANDOM WEIGHTS for test fixtures (see `describe`)."""
+        return describe(self)
+
     def to_dict(self) -> dict:
         """Plain-dict form for JSON."""
         return dataclasses.asdict(self)

@@ -93,7 +93,9 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
     os.makedirs(os.path.dirname(target), exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=".converting-", dir=os.path.dirname(target))
     try:
-        convert(path, tmp, name=name)
+        # OpenAI weights are always QuickGELU, whatever a repo's side config claims.
+        official = repo_id == DEFAULT_SOURCES[name]
+        convert(path, tmp, name=name, activation="quick_gelu" if official else None)
         if not is_converted(target):  # another process may have finished first
             os.replace(tmp, target)
     finally:

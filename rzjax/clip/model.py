@@ -14,6 +14,7 @@ layer axis so the towers run as one `lax.scan`):
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -81,22 +82,30 @@ def _is_shape(x) -> bool:
 
 def init_params(config: CLIPConfig, rng: jax.Array) -> dict:
     """Random parameters (test fixture only: these are NOT CLIP weights)."""
-    shapes = param_shapes(config)
-    paths, treedef = jax.tree_util.tree_flatten_with_path(shapes, is_leaf=_is_shape)
-    keys = jax.random.split(rng, len(paths))
-    leaves = []
-    for key, (path, shape) in zip(keys, paths, strict=True):
+    return _init_params(config, rng)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _init_params(config: CLIPConfig, rng: jax.Array) -> dict:
+    paths, treedef = jax.tree_util.tree_flatten_with_path(param_shapes(config), is_leaf=_is_shape)
+    sizes = [math.prod(shape) for _, shape in paths]
+    # One random draw for everything keeps the compile small (one threefry, not one per leaf).
+    noise = jax.random.normal(rng, (sum(sizes),), jnp.float32)
+    leaves, offset = [], 0
+    for (path, shape), size in zip(paths, sizes, strict=True):
+        z = noise[offset : offset + size].reshape(shape)
+        offset += size
         name = jax.tree_util.keystr(path)
         if name.endswith("['scale']"):
-            leaves.append(1.0 + 0.1 * jax.random.normal(key, shape))
+            leaves.append(1.0 + 0.1 * z)
         elif name.endswith("_b']") or name.endswith("['bias']"):
-            leaves.append(0.02 * jax.random.normal(key, shape))
+            leaves.append(0.02 * z)
         elif name == "['logit_scale']":
             leaves.append(jnp.asarray(math.log(1 / 0.07), jnp.float32))
         else:
             fan_in = shape[-2] if len(shape) >= 2 and "emb" not in name else shape[-1]
-            leaves.append(jax.random.normal(key, shape) * fan_in**-0.5)
-    return jax.tree_util.tree_unflatten(treedef, [x.astype(jnp.float32) for x in leaves])
+            leaves.append(z * fan_in**-0.5)
+    return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
 def _l2_normalise(x):
