@@ -17,6 +17,7 @@ from rzjax.reward.wrapper import (
     TextEmbeddings,
     embed_text_once,
     make_wrap_env_fn,
+    strip_reward_zero,
     wrap_for_training,
 )
 
@@ -40,6 +41,7 @@ __all__ = [
     "hold",
     "l2_normalize",
     "make_wrap_env_fn",
+    "strip_reward_zero",
     "vlmrm_potential",
     "wrap_for_training",
 ]

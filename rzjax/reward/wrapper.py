@@ -83,6 +83,13 @@ def _resolve_render_fn(env: Env, render_fn, camera, resolution: int) -> Callable
     )
 
 
+def strip_reward_zero(state: State) -> State:
+    """The state without the wrapper's bookkeeping and metrics (e.g. to ``vmap`` an oracle)."""
+    info = {k: v for k, v in state.info.items() if k not in _INFO_KEYS}
+    metrics = {k: v for k, v in state.metrics.items() if k not in METRIC_KEYS}
+    return state.replace(info=info, metrics=metrics)
+
+
 class RewardZeroWrapper(Wrapper):
     """Adds the Reward-Zero reward to a batched Brax env (see module docstring)."""
 
@@ -174,10 +181,8 @@ class RewardZeroWrapper(Wrapper):
 
     @staticmethod
     def _split_info(state: State) -> tuple[State, dict]:
-        info = dict(state.info)
-        own = {k: info.pop(k) for k in _INFO_KEYS if k in info}
-        metrics = {k: v for k, v in state.metrics.items() if k not in METRIC_KEYS}
-        return state.replace(info=info, metrics=metrics), own
+        own = {k: state.info[k] for k in _INFO_KEYS if k in state.info}
+        return strip_reward_zero(state), own
 
     # -- Brax API -------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
@@ -217,7 +222,12 @@ class RewardZeroWrapper(Wrapper):
         nstate = self.env.step(inner, action)
 
         count = own["rz_step"] + 1
-        new_ep = own["rz_new_episode"] > 0
+        if "steps" in inner.info:
+            # EpisodeWrapper below: AutoReset zeroes info["steps"] exactly where it swapped the
+            # first state in, so this also stays right when nothing resets done envs (eval).
+            new_ep = inner.info["steps"] == 0
+        else:
+            new_ep = own["rz_new_episode"] > 0  # our own "last step was done" flag
         phi_prev = jnp.where(new_ep, own["rz_phi0"], own["rz_phi_prev"])
         s0_emb = own["rz_s0_emb"]
         if cfg.interval == 1:

@@ -1,0 +1,86 @@
+"""CLI smoke run on CPU (toy task, tiny random CLIP, 32 px) + resume, flag errors, plots."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from rzjax import train
+from rzjax.clip import RANDOM_FIXTURE_LABEL
+from rzjax.logging_utils import read_csv
+from rzjax.plots import mean_std_curve, plot_compare
+
+SMALL = [
+    "--task", "point_mass", "--reward", "dense+zero", "--clip", "tiny-random",
+    "--resolution", "32", "--num-envs", "8", "--num-minibatches", "4", "--unroll-length", "5",
+    "--num-evals", "3", "--epoch-eval-envs", "4", "--eval-envs", "4", "--hidden", "16", "16",
+    "--updates-per-batch", "2", "--no-progress",
+]
+
+
+def _json(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def test_cli_smoke_run_and_resume(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    assert train.main(SMALL + ["--steps", "2000", "--out", out]) == 0
+    run = os.path.join(out, "point_mass_dense_zero_seed0")
+    for name in ("metrics.csv", "metadata.json", "final.json", "learning_curves.png",
+                 "training_dynamics.png"):
+        assert os.path.exists(os.path.join(run, name)), name
+    assert any(f.startswith("events") for f in os.listdir(os.path.join(run, "tb")))
+    ckpts = sorted(os.listdir(os.path.join(run, "checkpoints")))
+    assert ckpts and int(ckpts[-1]) >= 2000
+    with open(os.path.join(run, "metrics.csv")) as f:
+        assert RANDOM_FIXTURE_LABEL in f.readline()
+    assert RANDOM_FIXTURE_LABEL in capsys.readouterr().out
+    rows = read_csv(os.path.join(run, "metrics.csv"))
+    keys = set().union(*rows)
+    for k in ("eval/success_once", "eval/success_at_end", "eval/return", "training/v_loss",
+              "training/policy_loss", "training/entropy_loss", "training/kl_mean",
+              "episode/reward/zero", "episode/potential", "env_steps_per_s"):
+        assert k in keys, k
+    final = _json(os.path.join(run, "final.json"))
+    assert {"success_once", "success_at_end", "return"} <= set(final)
+    assert final["reward_model"] == RANDOM_FIXTURE_LABEL
+
+    # --resume continues from the newest checkpoint and appends to the same CSV
+    assert train.main(SMALL + ["--steps", "3000", "--out", out, "--resume"]) == 0
+    meta = _json(os.path.join(run, "metadata.json"))
+    assert meta["resumed_from"].endswith(ckpts[-1])
+    rows2 = read_csv(os.path.join(run, "metrics.csv"))
+    assert len(rows2) > len(rows) and rows2[-1]["step"] >= 3000
+    assert int(sorted(os.listdir(os.path.join(run, "checkpoints")))[-1]) >= 3000
+
+
+def test_bad_flags_exit_2_with_message(capsys):
+    with pytest.raises(SystemExit) as e:
+        train.main(["--task", "point_mass", "--num-envs", "6", "--num-minibatches", "4"])
+    assert e.value.code == 2
+    assert "multiple of num_envs" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        train.main(["--task", "point_mass", "--interval", "0"])
+    assert e.value.code == 2 and "interval" in capsys.readouterr().err
+
+
+def test_missing_weights_exit_2_with_fetch_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("RZJAX_CACHE_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    code = train.main(["--task", "point_mass", "--clip", "ViT-B-32", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "python -m rzjax.clip.convert" in err
+
+
+def test_compare_plot_mean_std(tmp_path):
+    runs = [[{"step": 0.0, "eval/success_once": 0.0}, {"step": 10.0, "eval/success_once": s}]
+            for s in (0.2, 0.4)]
+    x, m, s = mean_std_curve(runs, "eval/success_once")
+    np.testing.assert_allclose(x, [0, 10])
+    np.testing.assert_allclose(m, [0.0, 0.3])
+    np.testing.assert_allclose(s, [0.0, 0.1], atol=1e-12)
+    path = plot_compare({"dense": runs, "dense+zero": runs}, str(tmp_path / "c.png"), "t")
+    assert os.path.getsize(path) > 1000
