@@ -9,10 +9,25 @@ Every function returns t where the ray hits and `INF` where it misses (or t <= t
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 INF = jnp.inf
 _TINY = 1e-20
+
+
+def sqrt(x):
+    """sqrt(max(x, 0)) through rsqrt, which GPUs evaluate in one fast (approximate) op,
+    where `jnp.sqrt` compiles to the slower IEEE-rounded sequence."""
+    y = jnp.maximum(x, 1e-30)
+    return y * jax.lax.rsqrt(y)
+
+
+def recip(x):
+    """1 / x through rsqrt (fast on GPUs, ~1e-7 relative); NaN for x = 0, so callers only
+    use it where a zero denominator must count as a miss (NaN compares false)."""
+    r = jax.lax.rsqrt(x * x)
+    return x * r * r
 
 
 def dot(a, b):
@@ -26,25 +41,26 @@ def _first(valid, t):
 
 def plane(o, d, size, t_near):
     """One-sided plane z = 0 (visible from z > 0), finite half extents size[0], size[1]."""
-    t = -o[2] / d[2]
+    t = -o[2] * recip(d[2])
     x = o[0] + t * d[0]
     y = o[1] + t * d[1]
     valid = (o[2] > 0) & (t > t_near) & (jnp.abs(x) <= size[0]) & (jnp.abs(y) <= size[1])
     return _first(valid, t)
 
 
-def sphere(o, d, dd, radius, t_near):
-    """Sphere of `radius` at the origin; `dd` = d.d (shared by all spheres of a frame)."""
+def sphere(o, d, dd, inv_dd, radius, t_near):
+    """Sphere of `radius` at the origin; `dd` = d.d and `inv_dd` = 1 / dd are shared."""
     b = dot(o, d)
     c = dot(o, o) - radius * radius
     disc = b * b - dd * c
-    t = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / dd
+    t = (-b - sqrt(disc)) * inv_dd
     return _first((disc >= 0) & (t > t_near), t)
 
 
 def unit_sphere(o, d, t_near):
     """Unit sphere at the origin (an ellipsoid after scaling o and d by 1/size)."""
-    return sphere(o, d, dot(d, d), 1.0, t_near)
+    dd = dot(d, d)
+    return sphere(o, d, dd, recip(dd), 1.0, t_near)
 
 
 def box(o, d, half, t_near):
@@ -67,11 +83,11 @@ def _side(o, d, radius):
     b = o[0] * d[0] + o[1] * d[1]
     c = o[0] * o[0] + o[1] * o[1] - radius * radius
     disc = b * b - a * c
-    t = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / jnp.maximum(a, _TINY)
+    t = (-b - sqrt(disc)) * recip(jnp.maximum(a, _TINY))
     return disc >= 0, t
 
 
-def capsule(o, d, dd, radius, half, t_near):
+def capsule(o, d, dd, inv_dd, radius, half, t_near):
     """Capsule along z: cylinder |z| <= half plus hemispheres at z = +-half; dd = d.d."""
     ok, t = _side(o, d, radius)
     z = o[2] + t * d[2]
@@ -82,7 +98,7 @@ def capsule(o, d, dd, radius, half, t_near):
     b = dot(oc, d)
     c = dot(oc, oc) - radius * radius
     disc = b * b - dd * c
-    t_cap = (-b - jnp.sqrt(jnp.maximum(disc, 0.0))) / dd
+    t_cap = (-b - sqrt(disc)) * inv_dd
     t = jnp.where(on_side, t, t_cap)
     return _first(ok & (on_side | (disc >= 0)) & (t > t_near), t)
 
@@ -94,7 +110,7 @@ def cylinder(o, d, radius, half, t_near):
     t_side = _first(ok & (jnp.abs(z) <= half) & (t_side > t_near), t_side)
     # The only cap a ray from outside can enter through is the one facing its origin.
     zc = jnp.where(o[2] > 0, half, -half)
-    t_cap = (zc - o[2]) / d[2]
+    t_cap = (zc - o[2]) * recip(d[2])
     x = o[0] + t_cap * d[0]
     y = o[1] + t_cap * d[1]
     cap_ok = (x * x + y * y <= radius * radius) & (t_cap > t_near) & (jnp.abs(o[2]) > half)
@@ -105,7 +121,7 @@ def triangle(o, d, v0, e1, e2, t_near):
     """Two-sided triangle (Moller-Trumbore) with vertex v0 and edges e1, e2."""
     p = (d[1] * e2[2] - d[2] * e2[1], d[2] * e2[0] - d[0] * e2[2], d[0] * e2[1] - d[1] * e2[0])
     det = dot(e1, p)
-    inv = 1.0 / det
+    inv = recip(det)
     s = (o[0] - v0[0], o[1] - v0[1], o[2] - v0[2])
     bu = dot(s, p) * inv
     q = (s[1] * e1[2] - s[2] * e1[1], s[2] * e1[0] - s[0] * e1[2], s[0] * e1[1] - s[1] * e1[0])

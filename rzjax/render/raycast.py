@@ -70,17 +70,17 @@ def _scale_rows(scene, n):
     return jnp.where(is_ell, 1.0 / scene.geom_size[:n], 1.0)
 
 
-def _hit(typ, o, d, dd, size, t_near):
+def _hit(typ, o, d, dd, inv_dd, size, t_near):
     if typ == PLANE:
         return ix.plane(o, d, size, t_near)
     if typ == SPHERE:
-        return ix.sphere(o, d, dd, size[0], t_near)
+        return ix.sphere(o, d, dd, inv_dd, size[0], t_near)
     if typ == ELLIPSOID:
         return ix.unit_sphere(o, d, t_near)
     if typ == BOX:
         return ix.box(o, d, size, t_near)
     if typ == CAPSULE:
-        return ix.capsule(o, d, dd, size[0], size[1], t_near)
+        return ix.capsule(o, d, dd, inv_dd, size[0], size[1], t_near)
     if typ == CYLINDER:
         return ix.cylinder(o, d, size[0], size[1], t_near)
     raise AssertionError(f"unhandled geom type {typ}")
@@ -156,6 +156,7 @@ def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
     # World ray direction d = u*x_cam + v*y_cam - z_cam (shared by all geoms).
     dw = tuple(cam_rot[k, 0] * u + cam_rot[k, 1] * v - cam_rot[k, 2] for k in range(3))
     dd = u * u + v * v + 1.0
+    inv_dd = ix.recip(dd)
     shape = jnp.broadcast_shapes(u.shape, v.shape)
 
     def key_of(t, i):
@@ -182,7 +183,8 @@ def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
                     d = dw
                 else:
                     d = tuple(row[k] * u + row[3 + k] * v + row[6 + k] for k in range(3))
-                best = jnp.minimum(best, key_of(_hit(typ, o, d, dd, size, t_near), i))
+                t = _hit(typ, o, d, dd, inv_dd, size, t_near)
+                best = jnp.minimum(best, key_of(t, i))
 
     if scene.n_triangles:
         v0, e1, e2 = _triangle_world(scene, xpos, xmat)
@@ -200,7 +202,7 @@ def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
 
         def step(best, row, k):
             det = row[0] * u + row[1] * v + row[2]
-            inv = 1.0 / det
+            inv = ix.recip(det)
             bu = (row[3] * u + row[4] * v + row[5]) * inv
             bv = (row[6] * u + row[7] * v + row[8]) * inv
             t = row[9] * inv
@@ -221,6 +223,7 @@ def cast_shadow(scene, xpos, xmat, origin, direction, t_max, directional: bool):
     shape = origin[0].shape
     blocked = jnp.zeros(shape, bool)
     dd = ix.dot(direction, direction)
+    inv_dd = ix.recip(dd)
     if n:
         rot_t = jnp.swapaxes(xmat[:n], 1, 2) * _scale_rows(scene, n)[:, :, None]
         center = jnp.einsum("gij,gj->gi", rot_t, xpos[:n])
@@ -241,7 +244,7 @@ def cast_shadow(scene, xpos, xmat, origin, direction, t_max, directional: bool):
                         d = row[12:15]
                     else:
                         d = tuple(ix.dot(row[3 * k : 3 * k + 3], direction) for k in range(3))
-                t = _hit(typ, o, d, dd, size, SHADOW_EPS)
+                t = _hit(typ, o, d, dd, inv_dd, size, SHADOW_EPS)
                 blocked = blocked | (t < t_max)
 
     if scene.n_triangles:
