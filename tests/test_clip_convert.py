@@ -201,3 +201,38 @@ def test_load_dir_rejects_corrupt_file(hf_model, tmp_path):
     shutil.rmtree(out)
     with pytest.raises(FileNotFoundError, match="no converted"):
         clip.load_dir(out)
+
+
+def _hub_reachable() -> bool:
+    import socket
+
+    try:
+        socket.create_connection(("huggingface.co", 443), timeout=3).close()
+        return True
+    except OSError:
+        return False
+
+
+@pytest.mark.network
+@pytest.mark.slow
+def test_real_vit_b32_matches_transformers(tmp_path):
+    """Real OpenAI weights: timm's OpenAI-named file through rzjax vs transformers' own copy."""
+    if not _hub_reachable():
+        pytest.skip("huggingface.co unreachable (offline); the download path is tested above "
+                    "with a local fake hub")
+    import torch
+    from transformers import CLIPModel
+
+    loaded = clip.load("ViT-B-32", cache_dir=str(tmp_path))
+    ref = CLIPModel.from_pretrained("openai/clip-vit-base-patch32").eval()
+    px = np.random.default_rng(0).normal(size=(2, 224, 224, 3)).astype(np.float32)
+    tok = loaded.tokenizer(["a photo of a cat", "a diagram of a robot arm"])
+    with torch.no_grad():
+        out = ref(input_ids=torch.from_numpy(tok.astype(np.int64)),
+                  pixel_values=torch.from_numpy(px.transpose(0, 3, 1, 2).copy()))
+    cfg = loaded.config
+    img = jax.jit(lambda p, x: clip.encode_image(p, x, cfg))(loaded.params, px)
+    txt = jax.jit(lambda p, t: clip.encode_text(p, t, cfg))(loaded.params, jnp.asarray(tok))
+    np.testing.assert_allclose(img, out.image_embeds.numpy(), atol=1e-4)
+    np.testing.assert_allclose(txt, out.text_embeds.numpy(), atol=1e-4)
+    assert abs(float(np.exp(loaded.params["logit_scale"])) - 100.0) < 1e-3
