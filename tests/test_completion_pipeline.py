@@ -23,8 +23,9 @@ from rzjax.completion.tables import write_tables
 class LineEnv:
     """x_{t+1} = x_t + step (capped at ``cap``); success once x >= 1."""
 
-    def __init__(self, step=0.0625, cap=2.0, name="line", goal="The bar is full"):
+    def __init__(self, step=0.0625, cap=2.0, name="line", goal="The bar is full", success_at=1.0):
         self.step_size, self.cap, self.name, self.goal, self.camera = step, cap, name, goal, "fake"
+        self.success_at = success_at
 
     def reset(self, rng):
         x = jax.random.uniform(rng, (), maxval=1e-3) * 0.0  # seed-independent start
@@ -33,7 +34,7 @@ class LineEnv:
 
     def step(self, state, action):
         x = jnp.minimum(state.pipeline_state["x"] + action[0], self.cap)
-        m = dict(state.metrics, success=(x >= 1.0).astype(jnp.float32))
+        m = dict(state.metrics, success=(x >= self.success_at).astype(jnp.float32))
         return state.replace(pipeline_state={"x": x}, metrics=m)
 
     def progress(self, state):
@@ -95,6 +96,18 @@ def test_unsuccessful_rollout_falls_back_to_max_progress():
     assert not bool(r.success) and int(r.success_step) == -1
     assert r.reached.tolist() == [True, True, False, False]
     assert int(r.keyframe_step[-1]) == 5 and float(r.keyframe_progress[-1]) == pytest.approx(0.5)
+
+
+def test_end_frame_needs_full_progress_not_just_success():
+    # success region starts at progress 0.5 (like PushCube); 100 % = success and progress >= 0.97
+    env = LineEnv(success_at=0.5)
+    r = jax.jit(make_rollout(env, oracle(env), (0.0, 0.5, 1.0), 24))(jax.random.PRNGKey(0))
+    assert r.keyframe_step.tolist() == [0, 8, 16] and int(r.success_step) == 8
+    # never reaching 0.97: the successful frame of maximum progress (first of equals)
+    env = LineEnv(step=0.1, cap=0.8, success_at=0.5)
+    r = jax.jit(make_rollout(env, oracle(env), (0.0, 0.5, 1.0), 12))(jax.random.PRNGKey(0))
+    assert bool(r.success) and r.reached.tolist() == [True, True, False]
+    assert int(r.keyframe_step[-1]) == 8 and float(r.keyframe_progress[-1]) == pytest.approx(0.8)
 
 
 def test_bad_stages_raise():

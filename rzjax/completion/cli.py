@@ -14,11 +14,10 @@ from rzjax.completion.score import TASK_ORDER
 __all__ = ["build_parser", "load_embedder", "main"]
 
 FETCH_HINT = (
-    "Converted CLIP weights for {name!r} were not found ({err}).\n"
-    "Fetch them once on a machine with network access (they are cached on disk):\n"
-    "  python -c \"import rzjax.clip as c; c.load('{name}')\"\n"
-    "then copy the cache folder to this machine (or pass --clip-cache-dir). "
-    "For a pipeline check without weights use --clip tiny-random."
+    "Converted CLIP weights for {name!r} are not available:\n{err}\n"
+    "(rzjax.clip.load caches converted weights under $RZJAX_CACHE_DIR/clip or ~/.cache/rzjax/clip;"
+    " --clip-cache-dir points elsewhere.) For a pipeline check without weights use "
+    "--clip tiny-random."
 )
 
 
@@ -98,7 +97,7 @@ def load_embedder(name: str, cache_dir: str | None = None, dtype: str = "float32
     else:
         try:
             loaded = rzclip.load(name, cache_dir=cache_dir)
-        except (FileNotFoundError, OSError, ConnectionError) as e:
+        except (rzclip.WeightsUnavailableError, FileNotFoundError, OSError) as e:
             raise SystemExit(FETCH_HINT.format(name=name, err=e)) from e
     return ClipEmbedder(loaded, resolve_dtype(dtype))
 
@@ -136,13 +135,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         baselines.append((t.strip(), s.strip()))
     tasks = [t.strip() for t in a.tasks.split(",") if t.strip()]
     t0 = time.perf_counter()
+    embedder = load_embedder(clip_name, a.clip_cache_dir, a.dtype)  # fail fast on missing weights
+    print(f"[completion_sense] image/text model: {embedder.name}")
     handles, missing = _available_tasks(tasks, a.skip_missing_tasks, 224, 224)
     if not handles:
         raise SystemExit(f"no usable task among {tasks}: {missing}")
     for t, why in missing.items():
         print(f"[completion_sense] skipping task {t}: {why}", file=sys.stderr)
-    embedder = load_embedder(clip_name, a.clip_cache_dir, a.dtype)
-    print(f"[completion_sense] image/text model: {embedder.name}")
     config = BenchConfig(
         tasks=tuple(handles),
         seeds=seeds,

@@ -77,8 +77,12 @@ class Episode:
 
     @property
     def valid(self) -> bool:
-        """Successful and every stage's rule met (usable as a benchmark episode)."""
-        return bool(self.success and np.all(self.reached))
+        """Successful with every intermediate stage reached (usable as a benchmark episode).
+
+        The 100 % frame may be the fallback (best successful frame); its progress is kept in
+        ``progress`` and reported, so a shortfall is visible rather than hidden.
+        """
+        return bool(self.success and np.all(self.reached[:-1]))
 
 
 def select_stages(ep: Episode, stages: Sequence[float]) -> Episode:

@@ -249,7 +249,7 @@ def markdown_report(res: BenchResult) -> str:
         phi = ", ".join(f"{p:.4f}" for p in s.potentials) if s else "n/a"
         L.append(
             f"| {e.task} | {e.seed} | {', '.join(f'{p:.3f}' for p in e.progress)} | "
-            f"{', '.join(str(int(x)) for x in e.steps)} | {phi} |"
+            f"{', '.join(f'{x:g}' for x in e.steps)} | {phi} |"
         )
     if res.paper_distractor:
         L += [
