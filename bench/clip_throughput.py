@@ -171,7 +171,30 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                               lambda x: x.block_until_ready(), flops,
                               check if batch >= n_ref else None)
                 del px
+            if dtype == "bf16" and not bench.args.no_variants:
+                frames_rows(bench, cfg, p, max(batches), flops)
         del params
+
+
+def frames_rows(bench: Bench, cfg, p, batch: int, flops: float):
+    """embed_frames (preprocess + image tower) from uint8 frames: renderer-sized and resized."""
+    import jax
+    import jax.numpy as jnp
+
+    import rzjax.clip as clip
+
+    s = cfg.image_size
+    for h, w in ((s, s), (s * 3 // 2, s * 2)):
+        frames = jax.random.randint(jax.random.PRNGKey(h), (batch, h, w, 3), 0, 256,
+                                    jnp.int32).astype(jnp.uint8)
+
+        def factory(frames=frames):
+            f = jax.jit(lambda pp, x: clip.embed_frames(pp, x, cfg, jnp.bfloat16))
+            return lambda: f(p, frames)
+
+        bench.add("rzjax", f"embed_frames u8 {h}x{w}", cfg, "bf16", batch, factory,
+                  lambda x: x.block_until_ready(), flops)
+        del frames
 
 
 def torch_rows(bench: Bench, models, batches, dtypes, compile_too: bool):
@@ -240,13 +263,17 @@ HEADER = (f"{'impl':<19} {'variant':<24} {'model':<9} {'dtype':<5} {'batch':>5} 
           f"{'min_cos':>8}  note")
 
 
+def _tower_only(row) -> bool:
+    return not row["variant"].startswith("embed_frames")
+
+
 def _ratios(rows):
     """rzjax (best variant) vs transformers eager / torch.compile per (model, dtype, batch)."""
     out = []
     keys = sorted({(r["model"], r["dtype"], r["batch"]) for r in rows})
     for key in keys:
         sel = [r for r in rows if (r["model"], r["dtype"], r["batch"]) == key and r["img_per_s"]]
-        ours = [r for r in sel if r["impl"] == "rzjax"]
+        ours = [r for r in sel if r["impl"] == "rzjax" and _tower_only(r)]
         if not ours:
             continue
         best = max(ours, key=lambda r: r["img_per_s"])
@@ -321,18 +348,21 @@ def _write(args, bench, models):
         rows = [r for r in old.get("rows", []) if r["model"] not in names] + rows
         roof = {**old.get("roofline_tflops", {}), **roof}
         gflop = {**old.get("gflop_per_image", {}), **gflop}
-    torch_version = None
+    torch_version = torch_device = None
     try:
         import torch
 
         torch_version = torch.__version__
+        if torch.cuda.is_available():
+            torch_device = torch.cuda.get_device_name(0)
     except ImportError:
         pass
     summary = dict(
         weights="RANDOM (same FLOPs as real checkpoints)", roofline_tflops=roof,
         gflop_per_image=gflop,
         goal=f"ViT-B-32 bf16 batch 2048 >= {GOAL_IMG_S} img/s on H100",
-        ratios=_ratios(rows), torch=torch_version, argv=sys.argv[1:], rows=rows)
+        ratios=_ratios(rows), torch=torch_version, torch_device=torch_device,
+        jax_device=bench.device, argv=sys.argv[1:], rows=rows)
     with open(jpath, "w") as f:
         json.dump(summary, f, indent=2)
     with open(cpath, "w", newline="") as f:
@@ -345,7 +375,7 @@ def _write(args, bench, models):
     print("\nratios (rzjax default variant / transformers):")
     for e in summary["ratios"]:
         print("  " + ", ".join(f"{k}={v}" for k, v in e.items()))
-    goal = [r for r in rows if r["impl"] == "rzjax" and r["model"] == "ViT-B-32"
+    goal = [r for r in rows if r["impl"] == "rzjax" and r["model"] == "ViT-B-32" and _tower_only(r)
             and r["dtype"] == "bf16" and r["batch"] == 2048 and r["img_per_s"]]
     if goal:
         best = max(goal, key=lambda r: r["img_per_s"])
