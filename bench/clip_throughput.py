@@ -83,6 +83,7 @@ class Bench:
         self.roof: dict[str, float] = {}
 
     def over_budget(self) -> bool:
+        """True once the time budget is spent."""
         return time.perf_counter() - self.t0 > self.args.time_budget
 
     def add(self, impl, variant, cfg, dtype, batch, fn_factory, sync, flops_per_img, check=None):
@@ -122,6 +123,7 @@ class Bench:
 
 
 def rzjax_rows(bench: Bench, models, batches, dtypes):
+    """rzjax image tower rows (plus implementation variants at the largest batch in bf16)."""
     import jax
     import jax.numpy as jnp
 
@@ -198,6 +200,7 @@ def frames_rows(bench: Bench, cfg, p, batch: int, flops: float):
 
 
 def torch_rows(bench: Bench, models, batches, dtypes, compile_too: bool):
+    """transformers CLIPVisionModelWithProjection rows, eager and torch.compile."""
     import torch
     from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
 
@@ -289,6 +292,7 @@ def _ratios(rows):
 
 
 def main():
+    """Run the benchmark and write the results."""
     args = _parse()
     if args.quick:
         os.environ.setdefault("JAX_PLATFORMS", "cpu")
@@ -334,6 +338,7 @@ def main():
 
 
 def _write(args, bench, models):
+    """Print the table and ratios, write results.csv / results.json."""
     import rzjax.clip as clip
 
     rows = bench.rows
