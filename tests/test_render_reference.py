@@ -35,8 +35,14 @@ def gl_context():
         )
 
 
-def check_against_mujoco(mj_model, camera, mj_data=None, size=SIZE, options=OPTIONS):
+def check_against_mujoco(
+    mj_model, camera, mj_data=None, size=SIZE, options=OPTIONS, allow_ties=False
+):
     """Assert >= 98% segmentation agreement and depth within 1% of MuJoCo's renderer.
+
+    `allow_ties` also counts pixels where both renderers see coincident surfaces of two geoms
+    (ids differ, depths agree within 0.1%) as agreeing; task scenes build hollow boxes from
+    overlapping walls whose coplanar faces z-fight in MuJoCo.
 
     Depth is compared where both renderers hit the same geom: the 99th percentile of the
     relative error and its maximum away from silhouettes must be <= 1% (on silhouettes MuJoCo
@@ -44,7 +50,8 @@ def check_against_mujoco(mj_model, camera, mj_data=None, size=SIZE, options=OPTI
     """
     c = compare_to_mujoco(mj_model, camera, size, size, mj_data, options)
     where = f"camera {camera!r}"
-    assert c.segmentation_agreement >= 0.98, f"{where}: segmentation {c.segmentation_agreement}"
+    agreement = c.segmentation_agreement_ties if allow_ties else c.segmentation_agreement
+    assert agreement >= 0.98, f"{where}: segmentation {c.segmentation_agreement} ({agreement})"
     assert c.same_geom_pixels > 0.2 * size * size, f"{where}: too few geom pixels to compare"
     assert c.depth_rel_err_p99 <= 0.01, f"{where}: depth p99 rel. error {c.depth_rel_err_p99}"
     assert c.depth_rel_err_interior_max <= 0.01, (
@@ -99,4 +106,5 @@ def test_task_scene_matches_mujoco(gl_context, name):
     data = mujoco.MjData(model)
     if model.nkey:
         mujoco.mj_resetDataKeyframe(model, data, 0)
-    check_against_mujoco(model, task.camera, data)
+    c = check_against_mujoco(model, task.camera, data, allow_ties=True)
+    assert c.segmentation_agreement >= 0.95, c.segmentation_agreement  # even without ties

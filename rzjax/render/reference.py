@@ -17,6 +17,10 @@ class Comparison:
     """Per-pixel agreement of one frame with mujoco.Renderer."""
 
     segmentation_agreement: float  # fraction of pixels with the same geom id (or both background)
+    # Same, also counting pixels where the ids differ but both depths agree within 0.1 %:
+    # coincident (coplanar, overlapping) surfaces, where either id is right and MuJoCo's
+    # choice depends on its depth-buffer rounding.
+    segmentation_agreement_ties: float
     depth_rel_err_max: float  # over pixels where both hit the same geom
     depth_rel_err_interior_max: float  # same, away from silhouettes (3x3 neighbourhood one geom)
     depth_rel_err_p99: float
@@ -76,6 +80,9 @@ def compare_to_mujoco(
     seg = np.asarray(ours.segmentation)
     depth = np.asarray(ours.depth)
     agree = float(np.mean(seg == mj_seg))
+    hit_both = (seg >= 0) & (mj_seg >= 0)
+    tie = hit_both & (np.abs(depth - mj_depth) <= 1e-3 * np.maximum(mj_depth, 1e-6))
+    agree_ties = float(np.mean((seg == mj_seg) | tie))
     same = (seg == mj_seg) & (seg >= 0)
     rel = np.abs(depth[same] - mj_depth[same]) / np.maximum(mj_depth[same], 1e-6)
     interior = same & _uniform_3x3(seg) & _uniform_3x3(mj_seg)
@@ -84,6 +91,7 @@ def compare_to_mujoco(
     rel_in = rel_in if rel_in.size else np.zeros(1)
     return Comparison(
         segmentation_agreement=agree,
+        segmentation_agreement_ties=agree_ties,
         depth_rel_err_max=float(rel.max()),
         depth_rel_err_interior_max=float(rel_in.max()),
         depth_rel_err_p99=float(np.percentile(rel, 99)),
