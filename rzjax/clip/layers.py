@@ -76,9 +76,15 @@ def resolve_attention(impl: str, dtype) -> str:
 def attention(x, blk, heads: int, causal: bool, dtype, impl: str):
     """Multi-head self-attention with one fused QKV projection (q, k, v order as OpenAI)."""
     b, t, w = x.shape
-    qkv = dense(x, blk["qkv_w"], blk["qkv_b"], dtype).reshape(b, t, 3, heads, w // heads)
-    q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]
     chosen = resolve_attention(impl, dtype)
+    if chosen == "cudnn":
+        # Three matmuls on slices of the fused weight give dense [B, T, H, Dh] outputs that cuDNN
+        # reads in place; slicing one fused [B, T, 3, H, Dh] output would force three copies.
+        q, k, v = (dense(x, blk["qkv_w"][:, i * w:(i + 1) * w], blk["qkv_b"][i * w:(i + 1) * w],
+                         dtype).reshape(b, t, heads, w // heads) for i in range(3))
+    else:
+        qkv = dense(x, blk["qkv_w"], blk["qkv_b"], dtype).reshape(b, t, 3, heads, w // heads)
+        q, k, v = qkv[:, :, 0], qkv[:, :, 1], qkv[:, :, 2]
     o = None
     if chosen == "cudnn":
         try:
