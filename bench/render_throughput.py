@@ -10,7 +10,7 @@ GPU:  MUJOCO_GL=egl python bench/render_throughput.py --save-frames
 CPU:  MUJOCO_GL=osmesa python bench/render_throughput.py --quick
 Writes results/render_throughput/results.{csv,json} (and docs/frames/*.png with
 --save-frames). A time budget keeps the run short: configurations are measured in priority
-order (Panda task at 224 px first) and the rest are listed as skipped.
+order (224 px at 1024 envs for every scene first) and the rest are listed as skipped.
 """
 
 from __future__ import annotations
@@ -170,40 +170,45 @@ def main(argv=None):
     names = args.scenes or (["primitives", "push_cube"] if quick else PRIORITY)
     mj_frames = args.mujoco_frames or (20 if quick else 300)
     min_time = args.min_time if args.min_time is not None else (0.2 if quick else 1.0)
-    budget = args.time_budget if args.time_budget is not None else (600 if quick else 330)
+    budget = args.time_budget if args.time_budget is not None else (600 if quick else 300)
     options = rz.RenderOptions(shadows=not args.no_shadows)
     device = f"{jax.devices()[0].platform}:{jax.devices()[0].device_kind}"
 
-    # Priority order: the largest resolution at every env count first, then the other
-    # resolutions at the middle env count (unless --full-grid), scene by scene.
+    # Breadth first, so a time-limited run still covers every scene: the largest resolution
+    # at the middle env count for all scenes, then the other env counts, then the other
+    # resolutions at the middle env count (every resolution x env count with --full-grid).
     big, mid = max(resolutions), envs[len(envs) // 2]
-    grid = [(big, n) for n in envs] + [(r, mid) for r in sorted(resolutions) if r != big]
+    tiers = [(big, mid)] + [(big, n) for n in envs if n != mid]
+    tiers += [(r, mid) for r in sorted(resolutions, reverse=True) if r != big]
     if args.full_grid:
-        grid = [(r, n) for r in sorted(resolutions, reverse=True) for n in envs]
+        tiers += [(r, n) for r in sorted(resolutions, reverse=True) for n in envs
+                  if (r, n) not in tiers]  # fmt: skip
 
     t_start = time.perf_counter()
-    scenes, notes = _load_scenes(names)
-    rows, frames_dir = [], ROOT / "docs" / "frames"
-    for name, model, camera in scenes:
-        scene = rz.build_scene(model, options)
+    loaded, notes = _load_scenes(names)
+    prepared = []
+    for name, model, camera in loaded:
         stacked, datas = _states(model, 16)
-        mj_cache = {}
-        for res, n_env in grid:
+        prepared.append((name, model, camera, rz.build_scene(model, options), stacked, datas))
+    rows, frames_dir, mj_cache = [], ROOT / "docs" / "frames", {}
+    for res, n_env in tiers:
+        for name, model, camera, scene, stacked, datas in prepared:
             row = dict(scene=name, camera=camera, geoms=scene.n_geoms,
                        triangles=scene.n_triangles, resolution=res, envs=n_env,
                        shadows=options.shadows, device=device)  # fmt: skip
             if time.perf_counter() - t_start > budget:
                 rows.append({**row, "note": "skipped: time budget"})
                 continue
-            if res not in mj_cache:
-                mj_cache[res] = _bench_mujoco(model, datas, camera, res, mj_frames)
-            mj_fps, mj_note, mj_first = mj_cache[res]
+            if (name, res) not in mj_cache:
+                mj_cache[name, res] = _bench_mujoco(model, datas, camera, res, mj_frames)
+            mj_fps, mj_note, mj_first = mj_cache[name, res]
             try:
                 fps, ms, comp, temp, first = _bench_rzjax(
                     scene, _tile(stacked, n_env), camera, res, options, min_time
                 )
             except Exception as e:  # noqa: BLE001 - e.g. out of memory: record and go on
                 rows.append({**row, "note": f"failed: {type(e).__name__}: {str(e)[:160]}"})
+                print(_fmt(rows[-1]), flush=True)
                 continue
             peak = _peak_device_mb()
             rows.append({
@@ -215,7 +220,7 @@ def main(argv=None):
                 "speedup_vs_mujoco": None if not mj_fps else round(fps / mj_fps, 2),
                 "note": mj_note,
             })  # fmt: skip
-            if args.save_frames and res == big and n_env == envs[0]:
+            if args.save_frames and (res, n_env) == tiers[0]:
                 frames_dir.mkdir(parents=True, exist_ok=True)
                 from PIL import Image
 
@@ -223,6 +228,7 @@ def main(argv=None):
                 if mj_first is not None:
                     Image.fromarray(mj_first).save(frames_dir / f"{name}_mujoco.png")
             print(_fmt(rows[-1]), flush=True)
+    rows.sort(key=lambda r: (names.index(r["scene"]), -r["resolution"], r["envs"]))
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -232,7 +238,11 @@ def main(argv=None):
         w.writeheader()
         w.writerows(rows)
     meta = dict(device=device, options=str(options), notes=notes, mujoco_frames=mj_frames,
-                wall_s=round(time.perf_counter() - t_start, 1), quick=quick)  # fmt: skip
+                wall_s=round(time.perf_counter() - t_start, 1), quick=quick,
+                peak_device_mb="process peak so far (cumulative, jax memory_stats)",
+                xla_working_set_mb="compiled.memory_analysis(): temp + output of the config",
+                mujoco="mujoco.Renderer, one context: update_scene + render + read-back",
+                )  # fmt: skip
     (out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     print("\n" + _table(rows))
     for n in notes:
