@@ -37,9 +37,14 @@ def resolve_dtype(name: str):
 
 def model_label(config: Any, name: str | None = None) -> str:
     """The name every log prints; random-weight fixtures are labelled as such."""
-    if getattr(config, "random_fixture", False):
-        return RANDOM_FIXTURE_LABEL
-    return name or getattr(config, "name", "CLIP")
+    try:
+        from rzjax.clip import describe
+
+        return describe(config)
+    except (ImportError, AttributeError):
+        if getattr(config, "random_fixture", False):
+            return RANDOM_FIXTURE_LABEL
+        return name or getattr(config, "name", "CLIP")
 
 
 class ClipEmbedder:

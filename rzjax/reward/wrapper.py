@@ -222,12 +222,11 @@ class RewardZeroWrapper(Wrapper):
         nstate = self.env.step(inner, action)
 
         count = own["rz_step"] + 1
-        if "steps" in inner.info:
-            # EpisodeWrapper below: AutoReset zeroes info["steps"] exactly where it swapped the
-            # first state in, so this also stays right when nothing resets done envs (eval).
-            new_ep = inner.info["steps"] == 0
-        else:
-            new_ep = own["rz_new_episode"] > 0  # our own "last step was done" flag
+        # With EpisodeWrapper below, AutoReset zeroes info["steps"] exactly where it swapped the
+        # first state in (also right when nothing resets done envs, as in evaluation); without
+        # it, fall back to our own "last step was done" flag.
+        steps = inner.info.get("steps")
+        new_ep = (steps == 0) if steps is not None else (own["rz_new_episode"] > 0)
         phi_prev = jnp.where(new_ep, own["rz_phi0"], own["rz_phi_prev"])
         s0_emb = own["rz_s0_emb"]
         if cfg.interval == 1:
