@@ -133,8 +133,11 @@ def decode_key(scene, key):
     """(t, prim) from hit keys: t truncated to 23 - id_bits mantissa bits, prim -1 = no hit."""
     mask = (1 << id_bits(scene)) - 1
     t = jax.lax.bitcast_convert_type(key & ~mask, jnp.float32)
-    low = key & mask
-    return t, jnp.where(low == mask, -1, mask - 1 - low)
+    prim = mask - 1 - (key & mask)
+    # The all-ones id (no hit) decodes to -1; ids past the primitives only arise from a key
+    # left at its initial 0 (an env whose data is NaN), which counts as background too.
+    n = _analytic_count(scene) + scene.n_triangles
+    return t, jnp.where((prim < 0) | (prim >= n), -1, prim)
 
 
 def cast_primary(scene, xpos, xmat, cam_pos, cam_rot, u, v):
