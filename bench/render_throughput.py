@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import importlib.resources
 import json
 import os
@@ -155,6 +156,7 @@ def main(argv=None):
     p.add_argument("--min-time", type=float, default=None, help="seconds timed per config")
     p.add_argument("--time-budget", type=float, default=None, help="stop starting configs after")
     p.add_argument("--no-shadows", action="store_true", help="RenderOptions(shadows=False)")
+    p.add_argument("--no-extra", action="store_true", help="skip the shadows-off extra row")
     p.add_argument("--save-frames", action="store_true", help="write docs/frames/<scene>.png")
     p.add_argument("--out", default=str(ROOT / "results" / "render_throughput"))
     args = p.parse_args(argv)
@@ -178,11 +180,14 @@ def main(argv=None):
     # at the middle env count for all scenes, then the other env counts, then the other
     # resolutions at the middle env count (every resolution x env count with --full-grid).
     big, mid = max(resolutions), envs[len(envs) // 2]
-    tiers = [(big, mid)] + [(big, n) for n in envs if n != mid]
-    tiers += [(r, mid) for r in sorted(resolutions, reverse=True) if r != big]
+    tiers = [(big, mid, options)] + [(big, n, options) for n in envs if n != mid]
+    tiers += [(r, mid, options) for r in sorted(resolutions, reverse=True) if r != big]
     if args.full_grid:
-        tiers += [(r, n) for r in sorted(resolutions, reverse=True) for n in envs
-                  if (r, n) not in tiers]  # fmt: skip
+        tiers += [(r, n, options) for r in sorted(resolutions, reverse=True) for n in envs
+                  if (r, n, options) not in tiers]  # fmt: skip
+    if options.shadows and not args.no_extra:
+        # What shadows cost: the first scene again at the headline size without them.
+        tiers.insert(1, (big, mid, dataclasses.replace(options, shadows=False)))
 
     t_start = time.perf_counter()
     loaded, notes = _load_scenes(names)
@@ -191,11 +196,13 @@ def main(argv=None):
         stacked, datas = _states(model, 16)
         prepared.append((name, model, camera, rz.build_scene(model, options), stacked, datas))
     rows, frames_dir, mj_cache = [], ROOT / "docs" / "frames", {}
-    for res, n_env in tiers:
+    for res, n_env, opts in tiers:
         for name, model, camera, scene, stacked, datas in prepared:
+            if not opts.shadows and options.shadows and name != prepared[0][0]:
+                continue
             row = dict(scene=name, camera=camera, geoms=scene.n_geoms,
                        triangles=scene.n_triangles, resolution=res, envs=n_env,
-                       shadows=options.shadows, device=device)  # fmt: skip
+                       shadows=opts.shadows, device=device)  # fmt: skip
             if time.perf_counter() - t_start > budget:
                 rows.append({**row, "note": "skipped: time budget"})
                 continue
@@ -204,7 +211,7 @@ def main(argv=None):
             mj_fps, mj_note, mj_first = mj_cache[name, res]
             try:
                 fps, ms, comp, temp, first = _bench_rzjax(
-                    scene, _tile(stacked, n_env), camera, res, options, min_time
+                    scene, _tile(stacked, n_env), camera, res, opts, min_time
                 )
             except Exception as e:  # noqa: BLE001 - e.g. out of memory: record and go on
                 rows.append({**row, "note": f"failed: {type(e).__name__}: {str(e)[:160]}"})
@@ -220,7 +227,7 @@ def main(argv=None):
                 "speedup_vs_mujoco": None if not mj_fps else round(fps / mj_fps, 2),
                 "note": mj_note,
             })  # fmt: skip
-            if args.save_frames and (res, n_env) == tiers[0]:
+            if args.save_frames and (res, n_env, opts) == tiers[0]:
                 frames_dir.mkdir(parents=True, exist_ok=True)
                 from PIL import Image
 
@@ -228,7 +235,7 @@ def main(argv=None):
                 if mj_first is not None:
                     Image.fromarray(mj_first).save(frames_dir / f"{name}_mujoco.png")
             print(_fmt(rows[-1]), flush=True)
-    rows.sort(key=lambda r: (names.index(r["scene"]), -r["resolution"], r["envs"]))
+    rows.sort(key=lambda r: (names.index(r["scene"]), -r["resolution"], r["envs"], r["shadows"]))
 
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -255,7 +262,7 @@ def _fmt(r):
 
 
 def _table(rows):
-    cols = ["scene", "resolution", "envs", "frames_per_s", "mujoco_frames_per_s",
+    cols = ["scene", "resolution", "envs", "shadows", "frames_per_s", "mujoco_frames_per_s",
             "speedup_vs_mujoco", "ms_per_batch", "compile_s", "xla_working_set_mb",
             "peak_device_mb", "note"]  # fmt: skip
     cells = [[str(r.get(c, "")) if r.get(c) is not None else "n/a" for c in cols] for r in rows]
