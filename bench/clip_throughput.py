@@ -296,9 +296,10 @@ def main():
     args = _parse()
     if args.quick:
         os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    # Share the GPU with PyTorch: no JAX preallocation, and cap JAX's pool.
-    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    os.environ.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", "0.45")
+    if not args.no_torch:  # share the GPU with PyTorch: no JAX preallocation, JAX pool capped
+        os.environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+        os.environ["XLA_PYTHON_CLIENT_MEM_FRACTION"] = "0.45"
+        print("JAX memory: no preallocation, capped at 45% (the rest is for PyTorch)")
     import jax
     import jax.numpy as jnp
 
