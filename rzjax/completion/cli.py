@@ -66,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="list[str] -> float[N,D] for captions and goals (default: CLIP text tower)",
     )
     p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument(
+        "--rollout-batch",
+        type=int,
+        default=None,
+        help="seeds per vmapped rollout (default: all seeds of a task at once)",
+    )
     p.add_argument("--bootstrap", type=int, default=None, help="bootstrap resamples (2000)")
     p.add_argument("--out", default="results/completion_sense", help="output folder")
     p.add_argument(
@@ -153,6 +159,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         n_boot=n_boot,
         latency_repeats=3 if a.quick else 20,
         first_seed=a.first_seed,
+        rollout_batch=a.rollout_batch,
+        skip_failed_tasks=a.skip_missing_tasks,
         baselines=tuple(baselines),
     )
     captioner = _import(a.captioner) if a.captioner else None
@@ -168,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         text_embed=text_embed,
         log=lambda s: print(f"[completion_sense] {s}"),
     )
-    res.missing_tasks = missing
+    res.missing_tasks = {**missing, **res.missing_tasks}
     paths = {**write_tables(res, out), **write_figures(res, out)}
     print(paths["md"].read_text())
     print(

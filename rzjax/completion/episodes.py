@@ -16,6 +16,7 @@ from rzjax.completion.rollout import make_rollout, render_keyframes
 
 __all__ = [
     "CACHE_VERSION",
+    "NoSuccessError",
     "Episode",
     "TaskHandle",
     "collect_episodes",
@@ -24,6 +25,10 @@ __all__ = [
 ]
 
 CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change
+
+
+class NoSuccessError(RuntimeError):
+    """Too few oracle rollouts of a task succeeded."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,12 +154,31 @@ def _load(path: Path) -> Episode:
         )
 
 
-def _roll(handle: TaskHandle, seeds: Sequence[int], stages: np.ndarray) -> list[Episode]:
-    """Roll out ``seeds`` in one vmapped jit and render their keyframes."""
-    run = make_rollout(handle.env, handle.oracle, stages, handle.n_steps)
-    rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(seeds, dtype=np.uint32))
-    res = jax.jit(jax.vmap(run))(rngs)
-    render = jax.jit(lambda d: render_keyframes(handle.render_fn, d))
+class _Compiled:
+    """One task's jitted rollout and renderer, built once per ``collect_episodes`` call.
+
+    ``jax.jit`` caches on function identity, so rebuilding the closures every round would
+    recompile the whole MJX rollout (minutes on CPU) for each batch of retried seeds.
+    """
+
+    def __init__(self, handle: TaskHandle, stages: np.ndarray):
+        run = make_rollout(handle.env, handle.oracle, stages, handle.n_steps)
+        self.rollout = jax.jit(jax.vmap(run))
+        self.render = jax.jit(lambda d: render_keyframes(handle.render_fn, d))
+
+
+def _roll(
+    handle: TaskHandle,
+    compiled: _Compiled,
+    seeds: Sequence[int],
+    stages: np.ndarray,
+    pad_to: int,
+) -> list[Episode]:
+    """Roll out ``seeds`` in one vmapped jit (padded to ``pad_to``: one compiled shape)."""
+    padded = list(seeds) + [seeds[-1]] * max(0, pad_to - len(seeds))
+    rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(padded, dtype=np.uint32))
+    res = compiled.rollout(rngs)
+    render = compiled.render
     out = []
     for i, seed in enumerate(seeds):
         data_i = jax.tree_util.tree_map(lambda x, i=i: x[i], res.keyframe_data)
@@ -192,29 +216,33 @@ def collect_episodes(
     hw: tuple[int, int] = (224, 224),
     first_seed: int = 0,
     max_attempts: int | None = None,
-    batch: int = 8,
+    batch: int | None = None,
     log: Callable[[str], None] = print,
 ) -> tuple[list[Episode], list[Episode]]:
     """The first ``n_valid`` successful episodes over seeds ``first_seed, first_seed+1, ...``.
 
     Returns ``(valid, rejected)``. Episodes are cached per task+seed under ``cache_dir`` so a
-    rerun (e.g. with another CLIP model) skips physics and rendering. Raises if fewer than
-    ``n_valid`` of ``max_attempts`` (default ``3 * n_valid``) seeds succeed.
+    rerun (e.g. with another CLIP model) skips physics and rendering. Raises
+    ``NoSuccessError`` if fewer than ``n_valid`` of ``max_attempts`` seeds (default
+    ``2 * n_valid``, at least ``n_valid + 2``) succeed. Seeds are rolled ``batch`` (default
+    ``n_valid``) at a time in one vmapped, compiled rollout.
     """
     st = np.asarray(sorted(set(float(s) for s in stages)), dtype=np.float64)
-    max_attempts = max_attempts if max_attempts is not None else max(3 * n_valid, n_valid + 2)
+    batch = batch or n_valid  # every round rolls this many seeds, so XLA compiles one shape
+    max_attempts = max_attempts if max_attempts is not None else max(2 * n_valid, n_valid + 2)
     valid: list[Episode] = []
     rejected: list[Episode] = []
     seed = first_seed
+    compiled = None
     while len(valid) < n_valid:
         if seed - first_seed >= max_attempts:
-            raise RuntimeError(
+            raise NoSuccessError(
                 f"{handle.name}: only {len(valid)} of {max_attempts} oracle rollouts (seeds "
                 f"{first_seed}..{seed - 1}) succeeded, {n_valid} needed; rejected seeds: "
                 f"{[e.seed for e in rejected]} (max progress "
                 f"{[round(float(e.trace.max()), 3) for e in rejected]})"
             )
-        want = min(max(n_valid - len(valid), 1), batch, first_seed + max_attempts - seed)
+        want = min(batch, first_seed + max_attempts - seed)
         seeds = list(range(seed, seed + want))
         seed += want
         cached, missing = {}, []
@@ -226,7 +254,8 @@ def collect_episodes(
                 missing.append(s)
         if missing:
             t0 = time.perf_counter()
-            for ep in _roll(handle, missing, st):
+            compiled = compiled or _Compiled(handle, st)
+            for ep in _roll(handle, compiled, missing, st, pad_to=batch):
                 cached[ep.seed] = ep
                 if cache_dir is not None:
                     _save(_cache_path(cache_dir, handle, ep.seed, st, hw), ep)

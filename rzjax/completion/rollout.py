@@ -160,8 +160,15 @@ def make_rollout(
         refined = jnp.zeros(n_stages, bool)
         if refine:
             slots, kstep, kprog, refined = _refine(
-                env, c["state"], c["before"], slots, kstep, kprog, thresholds,
-                is_mid & found & (kstep > 0), progress_of,
+                env,
+                c["state"],
+                c["before"],
+                slots,
+                kstep,
+                kprog,
+                thresholds,
+                is_mid & found & (kstep > 0),
+                progress_of,
             )
         return RolloutResult(
             keyframe_data=slots,

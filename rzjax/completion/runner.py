@@ -12,7 +12,13 @@ import jax
 import numpy as np
 
 from rzjax.completion import paper
-from rzjax.completion.episodes import Episode, TaskHandle, collect_episodes, default_task_loader
+from rzjax.completion.episodes import (
+    Episode,
+    NoSuccessError,
+    TaskHandle,
+    collect_episodes,
+    default_task_loader,
+)
 from rzjax.completion.methods import Captioner, Method, baseline_prompt, default_methods
 from rzjax.completion.methods import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
@@ -52,8 +58,9 @@ class BenchConfig:
     latency_repeats: int = 10
     eps: float = EPSILON
     first_seed: int = 0
-    rollout_batch: int = 8
+    rollout_batch: int | None = None  # seeds per vmapped rollout; None = all needed at once
     baselines: tuple[tuple[str, str], ...] = ()  # VLM-RM baseline prompt overrides
+    skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
 
     def __post_init__(self):
         if not self.tasks:
@@ -126,35 +133,46 @@ def run_benchmark(
     rejected: dict[str, list[int]] = {}
     goals: dict[str, str] = {}
     t0 = time.perf_counter()
+    failed: dict[str, str] = {}
     for task in config.tasks:
         handle = loader(task, config.height, config.width)
-        goals[task] = handle.goal
         n = max(need[task], config.seeds if config.run_seeded else 0)
-        valid, rej = collect_episodes(
-            handle,
-            n,
-            union,
-            cache_dir=cache,
-            hw=(config.height, config.width),
-            first_seed=config.first_seed,
-            batch=config.rollout_batch,
-            log=log,
-        )
+        try:
+            valid, rej = collect_episodes(
+                handle,
+                n,
+                union,
+                cache_dir=cache,
+                hw=(config.height, config.width),
+                first_seed=config.first_seed,
+                batch=config.rollout_batch,
+                log=log,
+            )
+        except NoSuccessError as e:
+            if not config.skip_failed_tasks:
+                raise
+            failed[task] = str(e)
+            log(f"{task}: SKIPPED, {e}")
+            continue
+        goals[task] = handle.goal
         rejected[task] = [e.seed for e in rej]
         paper_eps += valid[: need[task]]
         if config.run_seeded:
             seeded_eps += valid
         log(f"{task}: {len(valid)} successful episodes, rejected seeds {rejected[task]}")
+    tasks = tuple(t for t in config.tasks if t not in failed)
+    if not tasks:
+        raise NoSuccessError(f"no task produced successful oracle rollouts: {failed}")
     # Paper row order: drawer x2, anymal, push, peg, stack.
     order = {t: i for i, t in enumerate(TASK_ORDER)}
     paper_eps.sort(key=lambda e: (order.get(e.task, len(order)), e.seed))
     timings["episodes_s"] = time.perf_counter() - t0
 
     methods = default_methods(config.alphas, config.vlmrm_alpha, with_caption=captioner is not None)
-    baselines = {t: baseline_prompt(t, dict(config.baselines)) for t in config.tasks}
+    baselines = {t: baseline_prompt(t, dict(config.baselines)) for t in tasks}
     distractors = {}
-    if config.run_distractor and len(config.tasks) >= 2:
-        distractors = distractor_goals(config.tasks, goals)
+    if config.run_distractor and len(tasks) >= 2:
+        distractors = distractor_goals(tasks, goals)
     elif config.run_distractor:
         log("distractor variant skipped: it needs at least 2 tasks")
 
@@ -204,7 +222,7 @@ def run_benchmark(
         clip_label=str(embedder.name),
         device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
         methods=methods,
-        tasks=tuple(config.tasks),
+        tasks=tasks,
         paper_episodes=paper_eps,
         seeded_episodes=seeded_eps,
         rejected=rejected,
@@ -218,4 +236,5 @@ def run_benchmark(
         baselines=baselines,
         timings=timings,
         captioner_name=captioner_name,
+        missing_tasks=failed,
     )

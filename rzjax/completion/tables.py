@@ -1,281 +1,17 @@
-"""Markdown / CSV / JSON tables of a benchmark run, paper rows (quoted) beside ours (measured)."""
+"""CSV / JSON tables of a benchmark run (and the markdown report file)."""
 
 from __future__ import annotations
 
 import csv
 import json
-import math
 from pathlib import Path
 
-import numpy as np
-
 from rzjax.completion import paper
+from rzjax.completion.markdown import markdown_report
+from rzjax.completion.rows import QUOTED, counts_rows, measured_label, seeded_rows
 from rzjax.completion.runner import BenchResult
-from rzjax.completion.score import EpisodeScore
-from rzjax.completion.stats import METRIC_FIELDS, bootstrap_mean_ci, counts, seeded_summary
 
 __all__ = ["markdown_report", "write_tables"]
-
-QUOTED = "quoted (paper Tab. 2; ManiSkill frames; A30 GPU)"
-
-
-def _measured(res: BenchResult) -> str:
-    return f"measured (rzjax MJX frames; {res.clip_label}; {res.device})"
-
-
-def _ms(seconds: float) -> str:
-    return f"{seconds * 1e3:.2f} ms"
-
-
-def _f(x: float, nd: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{nd}f}"
-
-
-def _ref_key(res: BenchResult) -> str | None:
-    hi = [m.key for m in res.methods if m.highlight]
-    return hi[0] if hi else None
-
-
-def _label(res: BenchResult, key: str) -> str:
-    m = next(m for m in res.methods if m.key == key)
-    return f"**{m.label}**" if m.highlight else m.label
-
-
-def _counts_rows(res: BenchResult, scores: dict[str, list[EpisodeScore]]) -> list[dict]:
-    rows = []
-    for m in res.methods:
-        c = counts([s.metrics for s in scores[m.key]])
-        rows.append(
-            dict(
-                method=m.key,
-                label=m.label,
-                fta_hits=c.fta_hits,
-                n_transitions=c.n_transitions,
-                jump=c.jump,
-                mono=c.mono,
-                n_episodes=c.n_episodes,
-                rising=c.rising_fraction,
-                rho=c.rho,
-                rho_undefined=c.rho_undefined,
-                latency_ms=res.latency_s[m.key] * 1e3,
-            )
-        )
-    return rows
-
-
-def _specificity(true: list[EpisodeScore], distr: list[EpisodeScore]) -> int:
-    """Episodes whose first->last reward is larger with the true goal than with the distractor."""
-    return sum(
-        int(a.metrics.jump_reward > b.metrics.jump_reward) for a, b in zip(true, distr, strict=True)
-    )
-
-
-def _seeded_rows(res: BenchResult, scores: dict[str, list[EpisodeScore]]) -> list[dict]:
-    ref = _ref_key(res)
-    rows = []
-    for m in res.methods:
-        eps = scores[m.key]
-        strata = [s.task for s in eps]
-        summ = seeded_summary([s.metrics for s in eps], strata, n_boot=res.config.n_boot)
-        for name, s in summ.items():
-            row = dict(
-                method=m.key,
-                metric=name,
-                mean=s.mean,
-                std=s.std,
-                ci_low=s.ci_low,
-                ci_high=s.ci_high,
-                n=s.n,
-                delta_mean=math.nan,
-                delta_ci_low=math.nan,
-                delta_ci_high=math.nan,
-            )
-            if ref is not None and m.key != ref:
-                a = np.array([_value(x, name) for x in eps])
-                b = np.array([_value(x, name) for x in scores[ref]])
-                d = a - b  # paired: same episodes, same frames
-                lo, hi = bootstrap_mean_ci(d, strata, n_boot=res.config.n_boot)
-                row.update(delta_mean=float(np.nanmean(d)), delta_ci_low=lo, delta_ci_high=hi)
-            rows.append(row)
-    return rows
-
-
-def _value(s: EpisodeScore, name: str) -> float:
-    m = s.metrics
-    return {
-        "fta": m.fta,
-        "jump": float(m.jump),
-        "mono": float(m.monotonic),
-        "rising": m.rising_fraction,
-        "rho": m.rho,
-    }[name]
-
-
-def _md_counts_table(res: BenchResult, scores, with_quoted: bool, distr=None) -> list[str]:
-    head = (
-        "| Method | Source | FTA | J+ | Mono (episodes) | Rising pairs | Spearman ρ "
-        "| Latency / frame |"
-    )
-    sep = "|---|---|---|---|---|---|---|---|"
-    if distr is not None:
-        head += " Goal-specific J |"
-        sep += "---|"
-    lines = [head, sep]
-    if with_quoted:
-        for r in paper.PAPER_ROWS:
-            lines.append(
-                f"| {r.method} | {QUOTED} | {r.fta}/{paper.PAPER_TRANSITIONS} | "
-                f"{r.jump}/{paper.PAPER_EPISODES} | {r.mono}/{paper.PAPER_EPISODES} | n/a | n/a | "
-                f"{r.latency} |"
-            )
-    for r in _counts_rows(res, scores):
-        rho = _f(r["rho"]) + (f" ({r['rho_undefined']} undef.)" if r["rho_undefined"] else "")
-        line = (
-            f"| {_label(res, r['method'])} | {_measured(res)} | "
-            f"{r['fta_hits']}/{r['n_transitions']} | {r['jump']}/{r['n_episodes']} | "
-            f"{r['mono']}/{r['n_episodes']} | "
-            f"{_f(r['rising'])} | {rho} | {_ms(r['latency_ms'] / 1e3)} |"
-        )
-        if distr is not None:
-            line += f" {_specificity(distr[r['method']], scores[r['method']])}/{r['n_episodes']} |"
-        lines.append(line)
-    if not any(m.kind == "caption" for m in res.methods):
-        lines.append(
-            "| Caption -> text-embedding cosine | not run: no captioner configured "
-            "(`--captioner module:function`) | – | – | – | – | – | – |" + (" – |" if distr else "")
-        )
-    return lines
-
-
-def _md_seeded_table(res: BenchResult, scores, distr=None) -> list[str]:
-    rows = _seeded_rows(res, scores)
-    ref = _ref_key(res)
-    names = list(METRIC_FIELDS)
-    head = "| Method | " + " | ".join(names) + f" | Δfta vs {ref} [95% CI] |"
-    sep = "|---" * (len(names) + 2) + "|"
-    if distr is not None:
-        head += " Goal-specific J |"
-        sep += "---|"
-    lines = [head, sep]
-    for m in res.methods:
-        cells = []
-        delta = "reference"
-        for name in names:
-            r = next(r for r in rows if r["method"] == m.key and r["metric"] == name)
-            cells.append(
-                f"{_f(r['mean'])} ± {_f(r['std'])} [{_f(r['ci_low'])}, {_f(r['ci_high'])}]"
-            )
-            if name == "fta" and m.key != ref:
-                delta = (
-                    f"{r['delta_mean']:+.2f} [{_f(r['delta_ci_low'])}, {_f(r['delta_ci_high'])}]"
-                )
-        line = f"| {_label(res, m.key)} | " + " | ".join(cells) + f" | {delta} |"
-        if distr is not None:
-            line += f" {_specificity(distr[m.key], scores[m.key])}/{len(scores[m.key])} |"
-        lines.append(line)
-    return lines
-
-
-def _md_per_task(res: BenchResult, scores) -> list[str]:
-    keys = [m.key for m in res.methods]
-    lines = ["| Task | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
-    for t in res.tasks:
-        cells = [_f(np.mean([s.metrics.fta for s in scores[k] if s.task == t])) for k in keys]
-        lines.append(f"| {t} | " + " | ".join(cells) + " |")
-    return lines
-
-
-def markdown_report(res: BenchResult) -> str:
-    """The whole report as markdown."""
-    c = res.config
-    ref = _ref_key(res)
-    fake = "RANDOM WEIGHTS" in res.clip_label
-    L = ["# Completion-sense mini benchmark (Reward-Zero §4.1) — rzjax", ""]
-    L.append(
-        f"- Image/text model: **{res.clip_label}**"
-        + (
-            " — these numbers say nothing about CLIP; they only exercise the pipeline."
-            if fake
-            else ""
-        )
-    )
-    L.append(
-        f"- Device: {res.device}; frames: MJX oracle rollouts rendered {c.width}×{c.height} "
-        "by the rzjax renderer from each task's camera; R = Φ(s_t+1) − Φ(s_t), "
-        f"ε = {c.eps:g}."
-    )
-    L.append(
-        f"- Tasks: {', '.join(res.tasks)}"
-        + (
-            ""
-            if len(res.tasks) == 5
-            else f" (paper uses 5; missing: "
-            f"{', '.join(t for t in paper.PAPER_TASK_NAMES if t not in res.tasks)})"
-        )
-    )
-    for t, why in res.missing_tasks.items():
-        L.append(f"- Task {t} not run: {why}")
-    L.append("- Goals: " + "; ".join(f'{t}: "{g}"' for t, g in res.goals.items()))
-    L.append(
-        "- VLM-RM baseline prompts: " + "; ".join(f'{t}: "{b}"' for t, b in res.baselines.items())
-    )
-    L.append(f"- Rejected (unsuccessful) oracle seeds: {res.rejected}")
-    L.append("- Wall time: " + ", ".join(f"{k} {v:.1f}s" for k, v in res.timings.items()))
-    n_ep = len(res.paper_episodes)
-    n_tr = sum(len(e.stages) - 1 for e in res.paper_episodes)
-    L += ["", f"## Paper benchmark ({n_ep} episodes × 4 keyframes, {n_tr} forward transitions)", ""]
-    L += _md_counts_table(res, res.paper, with_quoted=True)
-    if ref is not None:
-        r = next(r for r in _counts_rows(res, res.paper) if r["method"] == ref)
-        q = paper.PAPER_ROWS[-1]
-        rate = r["fta_hits"] / r["n_transitions"]
-        L += [
-            "",
-            f"Against the paper's {q.method} (quoted): FTA {r['fta_hits']}/{r['n_transitions']}"
-            f" vs {q.fta}/18 (ratio of rates {rate / (q.fta / 18):.2f}),"
-            f" J+ {r['jump']}/{r['n_episodes']} vs {q.jump}/6,"
-            f" Mono {r['mono']}/{r['n_episodes']} vs {q.mono}/6,"
-            f" latency {_ms(r['latency_ms'] / 1e3)} vs ~5 ms (ratio "
-            f"{r['latency_ms'] / 1e3 / paper.PAPER_LATENCY_CLIP_S:.2f}; different GPU).",
-        ]
-    L += [
-        "",
-        "### Keyframes",
-        "",
-        f"| Task | Seed | Progress at keyframes | Control steps | Φ ({ref}) |",
-        "|---|---|---|---|---|",
-    ]
-    for e, s in zip(res.paper_episodes, res.paper[ref] if ref else [None] * n_ep, strict=True):
-        phi = ", ".join(f"{p:.4f}" for p in s.potentials) if s else "n/a"
-        L.append(
-            f"| {e.task} | {e.seed} | {', '.join(f'{p:.3f}' for p in e.progress)} | "
-            f"{', '.join(f'{x:g}' for x in e.steps)} | {phi} |"
-        )
-    if res.paper_distractor:
-        L += [
-            "",
-            "## Distractor goals (paper episodes; a good reward should not rise)",
-            "",
-            "Goal of each task replaced by: "
-            + "; ".join(f'{t} → "{g}"' for t, g in res.distractors.items()),
-            "Goal-specific J: episodes whose 0→100 % reward is larger with the true goal.",
-            "",
-        ]
-        L += _md_counts_table(res, res.paper_distractor, with_quoted=False, distr=res.paper)
-    if res.seeded:
-        n = len(next(iter(res.seeded.values())))
-        L += [
-            "",
-            f"## Seeded variant ({c.seeds} seeds per task × {c.n_seeded_stages} stages, "
-            f"{n} episodes): mean ± std [stratified bootstrap 95% CI of the mean]",
-            "",
-        ]
-        L += _md_seeded_table(res, res.seeded)
-        L += ["", "Per-task mean FTA (seeded):", ""] + _md_per_task(res, res.seeded)
-    if res.seeded_distractor:
-        L += ["", "## Seeded distractor variant", ""]
-        L += _md_seeded_table(res, res.seeded_distractor, distr=res.seeded)
-    return "\n".join(L) + "\n"
 
 
 def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
@@ -292,7 +28,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
         ).items()
     }
     paths["md"].write_text(markdown_report(res))
-    source = _measured(res)
+    source = measured_label(res)
     with paths["table"].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
@@ -333,7 +69,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
                 ]
             )
         for variant, sc in (("paper", res.paper), ("paper_distractor", res.paper_distractor)):
-            for r in _counts_rows(res, sc) if sc else []:
+            for r in counts_rows(res, sc) if sc else []:
                 w.writerow(
                     [
                         variant,
@@ -368,7 +104,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
         ]
         w.writerow(["variant", "source", "clip", *cols])
         for variant, sc in (("seeded", res.seeded), ("seeded_distractor", res.seeded_distractor)):
-            for r in _seeded_rows(res, sc) if sc else []:
+            for r in seeded_rows(res, sc) if sc else []:
                 w.writerow([variant, source, res.clip_label, *(r[k] for k in cols)])
     with paths["episodes"].open("w", newline="") as f:
         w = csv.writer(f)
@@ -404,7 +140,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
         rejected=res.rejected,
         timings=res.timings,
         latency_ms={k: v * 1e3 for k, v in res.latency_s.items()},
-        paper=_counts_rows(res, res.paper),
+        paper=counts_rows(res, res.paper),
         paper_quoted=[r.__dict__ for r in paper.PAPER_ROWS],
         keyframes=[
             dict(task=e.task, seed=e.seed, progress=e.progress.tolist(), steps=e.steps.tolist())
