@@ -1,18 +1,20 @@
 """Scripted OpenCabinetDrawer solver: reach the handle from the front, grasp it, pull it open.
 
 Pure JAX through the task's own 8-D action. Phases: 0 pre-grasp 8 cm in front of the handle
-(gripper pointing into the cabinet, fingers closing vertically around the horizontal bar),
+(gripper pointing into the cabinet, fingers closing horizontally around the vertical bar),
 1 approach, 2 close, 3 pull along the slide axis to 92 % of the travel, 4 hold still.
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
+
 from rzjax.tasks.base import Oracle
 from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
 PRE_GRASP = 0.08
 PULL_FRACTION = 0.92
+GRIP_CLOSED = -0.5
 # (max steps, max TCP metres per step) of each phase
 PHASE_LIMITS = ((40, 0.05), (12, 0.03), (5, 0.01), (45, 0.02), (1000, 0.02))
 
@@ -30,9 +32,11 @@ def oracle(task) -> Oracle:
         tcp_mat = data.site_xmat[task.idx.tcp_site].reshape(3, 3)
         phase, t = ostate["phase"], ostate["t"]
         slide = s["slide_dir"]
-        # TCP z into the cabinet, closing axis (TCP y) vertical with the sign nearest now.
+        # TCP z into the cabinet, closing axis (TCP y) horizontal across the vertical bar, with
+        # the sign nearest the current hand (a pitch-only turn from the rest pose).
         z = -slide
-        y = jnp.array([0.0, 0.0, 1.0]) * jnp.where(tcp_mat[2, 1] < 0, -1.0, 1.0)
+        y = jnp.cross(jnp.array([0.0, 0.0, 1.0]), slide)
+        y = y * jnp.where(y @ tcp_mat[:, 1] < 0, -1.0, 1.0)
         grasp_mat = jnp.stack([jnp.cross(y, z), y, z], axis=1)
         closed_handle = s["handle_pos"] - s["q"] * slide
         targets = jnp.stack([
@@ -42,7 +46,9 @@ def oracle(task) -> Oracle:
             closed_handle + PULL_FRACTION * travel * slide,
             closed_handle + PULL_FRACTION * travel * slide,
         ])
-        grip = jnp.where(phase >= 2, -1.0, 1.0)
+        # Squeeze gently (finger target 2.5 mm inside the bar's faces): MJX contacts give way
+        # under the full 30 N PD push of a -1 command.
+        grip = jnp.where(phase >= 2, GRIP_CLOSED, 1.0)
         max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
         action = pose_step_action(task.mjx_model, data, task.idx, targets[phase], grasp_mat,
                                   grip, max_dp=max_dp, max_dr=0.3)
@@ -50,7 +56,7 @@ def oracle(task) -> Oracle:
         rot_err = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
         done = jnp.stack([
             (err < 0.015) & (rot_err < 0.1),
-            err < 0.008,
+            err < 0.004,
             t >= 4,
             s["q"] >= (PULL_FRACTION - 0.03) * travel,
             jnp.array(False),

@@ -6,10 +6,11 @@ PartNet-Mobility cabinets. Here the fixed Panda of the table tasks stands at Man
 base pose (-0.615, 0, 0) on the floor (z = 0, no table) with the ``panda`` rest keyframe
 (joint 7 = +pi/4) and N(0, 0.02) arm noise, and the cabinet is procedural: a static carcass of
 box walls with a lower fixed front, one drawer (front panel, sides, bottom, back) on a slide
-joint of range [0, travel] (closed = 0, damping 1 N s/m) and a horizontal bar handle on 5 cm
-standoffs whose centre is the reward's handle point. The carcass is a mocap body, so every reset
-places the cabinet anew; MJX has one model per program, so the cabinet's *sizes* and the drawer
-travel are config fields (``sample_geometry(seed)`` draws them from the documented ranges):
+joint of range [0, travel] (closed = 0, damping 1 N s/m) and a vertical bar handle on 5 cm
+standoffs whose centre is the reward's handle point. The carcass stands on locked planar joints
+(x, y, yaw: armature and damping 1e4, because MJX 3.17 does not move a mocap body's children),
+so every reset places the cabinet anew; MJX has one model per program, so the cabinet's *sizes*
+and the drawer travel are config fields (``sample_geometry(seed)`` draws them from the ranges):
 
 * depth U(0.35, 0.5) m, width U(0.45, 0.7) m, height U(0.45, 0.65) m, drawer front height
   U(0.12, 0.2) m, travel U(0.2, min(0.32, depth - 0.08)) m; defaults 0.42 x 0.56 x 0.55 m,
@@ -30,8 +31,9 @@ enough; dense = reach + open, or 5 on success.
 Observation (32): Panda qpos 9, qvel 9, tcp_pose 7, handle - tcp 3, drawer q 1, handle pos 3
 (ManiSkill's extras in its order; Fetch's 15 + 15 joints become the Panda's 9 + 9).
 
-Contacts are explicit pairs only: both finger pads against the handle bar and the drawer front
-(friction 1.5, the average of the finger's 2.0 and the cabinet's 1.0). Physics step 0.005 s
+Contacts are explicit pairs only: a capsule pad in each finger tip against the handle bar and the
+drawer front (friction 1.5, the average of the finger's 2.0 and the cabinet's 1.0; stiff solref
+0.01 and Panda joint armature 0.5, see ``peg_insertion.stiffen_panda``). Physics step 0.005 s
 (10 substeps per 0.05 s control step). ``progress`` = q / travel, clipped to [0, 1].
 """
 
@@ -47,9 +49,10 @@ import numpy as np
 from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
+
 from rzjax.tasks import panda, scene
 from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
-from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, stiffen_panda
+from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, add_capsule_pads, stiffen_panda
 
 CARCASS_RGBA = (0.55, 0.38, 0.24, 1.0)  # walnut
 FRONT_RGBA = (0.80, 0.66, 0.47, 1.0)  # lighter oak drawer front
@@ -57,10 +60,11 @@ HANDLE_RGBA = (0.15, 0.15, 0.17, 1.0)
 WALL = 0.018  # carcass wall / drawer panel thickness
 GAP = 0.004  # clearance between the drawer front and the carcass
 HANDLE_STANDOFF = 0.05  # handle bar centre in front of the drawer front
-HANDLE_HALF = (0.012, 0.08, 0.012)  # bar half-sizes (depth, length, height)
+HANDLE_HALF = (0.012, 0.012)  # bar half-sizes in depth and width; its half-height scales
 CABINET_FRICTION = 1.0
 PAD_FRICTION = 0.5 * (panda.FINGER_FRICTION + CABINET_FRICTION)
 MIN_OPEN_FRAC = 0.75
+CABINET_LOCK = 1e4  # armature and damping of the carcass placement joints (float32-safe)
 REWARD_TERMS = ("reach", "open")
 
 __all__ = ["OpenDrawer", "OpenDrawerConfig", "drawer_terms", "sample_geometry"]
@@ -138,7 +142,7 @@ class OpenDrawer(MjxTask):
         super().__init__(config)
         m = self._mj_model
         self.idx = panda.PandaIndices.from_model(m)
-        self.cabinet_mocap = int(m.body_mocapid[m.body("cabinet").id])
+        self.cab_qpos = int(m.jnt_qposadr[m.joint("cab_x").id])  # x, y, yaw are consecutive
         joint = m.joint("drawer_slide").id
         self.drawer_qpos = int(m.jnt_qposadr[joint])
         self.drawer_dof = int(m.jnt_dofadr[joint])
@@ -153,7 +157,17 @@ class OpenDrawer(MjxTask):
         spec = panda.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
         scene.add_table_scene(spec, table=False)
         box = mujoco.mjtGeom.mjGEOM_BOX
-        cab = spec.worldbody.add_body(name="cabinet", pos=(0.2, 0.0, 0.0), mocap=True)
+        # MJX (3.17) does not carry a mocap body's pose to its child bodies, so the carcass is
+        # placed by planar joints that are effectively locked (huge armature and damping).
+        cab = spec.worldbody.add_body(name="cabinet", pos=(0.0, 0.0, 0.0))
+        for jn, jt, ax in (("cab_x", mujoco.mjtJoint.mjJNT_SLIDE, (1, 0, 0)),
+                           ("cab_y", mujoco.mjtJoint.mjJNT_SLIDE, (0, 1, 0)),
+                           ("cab_yaw", mujoco.mjtJoint.mjJNT_HINGE, (0, 0, 1))):
+            cab.add_joint(name=jn, type=jt, axis=ax, armature=CABINET_LOCK,
+                          damping=CABINET_LOCK)
+        cab.mass, cab.inertia = 20.0, (1.0, 1.0, 1.0)
+        cab.ipos, cab.iquat = (depth / 2, 0.0, height / 2), (1.0, 0.0, 0.0, 0.0)
+        cab.explicitinertial = True
         w2, h2, d2, t2 = width / 2, height / 2, depth / 2, WALL / 2
         slot_bottom = dz - c.drawer_height / 2 - GAP
         carcass = {
@@ -190,19 +204,21 @@ class OpenDrawer(MjxTask):
         for nm, (size, pos, rgba) in parts.items():
             drawer.add_geom(name=f"drawer_{nm}", type=box, size=size, pos=pos, rgba=rgba,
                             density=0.0)
-        hx = -WALL - HANDLE_STANDOFF
-        drawer.add_geom(name="handle", type=box, size=HANDLE_HALF, pos=(hx, 0.0, 0.0),
+        # A vertical bar: the Panda grasps it with its fingers closing horizontally.
+        hx, hz = -WALL - HANDLE_STANDOFF, 0.35 * c.drawer_height
+        drawer.add_geom(name="handle", type=box, size=(*HANDLE_HALF, hz), pos=(hx, 0.0, 0.0),
                         rgba=HANDLE_RGBA, density=0.0)
-        for k, y in enumerate((-0.8 * HANDLE_HALF[1], 0.8 * HANDLE_HALF[1])):
+        for k, z in enumerate((-0.8 * hz, 0.8 * hz)):
             drawer.add_geom(name=f"handle_post{k}", type=box, size=(HANDLE_STANDOFF / 2, 0.006,
-                            0.006), pos=(-WALL - HANDLE_STANDOFF / 2, y, 0.0), rgba=HANDLE_RGBA,
+                            0.006), pos=(-WALL - HANDLE_STANDOFF / 2, 0.0, z), rgba=HANDLE_RGBA,
                             density=0.0)
         drawer.add_site(name="handle", pos=(hx, 0.0, 0.0), size=(0.005, 0, 0), group=4)
         scene.add_camera(spec, "render_camera", (0.45, -1.25, 1.15), (-0.15, 0.05, 0.3), 1.0)
 
+        pads = add_capsule_pads(spec)
         for g in spec.geoms:
             g.contype, g.conaffinity = 0, 0
-        for pad in ("left_pad", "right_pad"):
+        for pad in pads:
             for obj in ("handle", "drawer_front"):
                 spec.add_pair(name=f"{pad}-{obj}", geomname1=pad, geomname2=obj, condim=3,
                               friction=(PAD_FRICTION, PAD_FRICTION, 0.005, 0.0001, 0.0001),
@@ -217,7 +233,7 @@ class OpenDrawer(MjxTask):
         return panda.ACTION_SIZE
 
     def cabinet_pose(self, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """Sample the cabinet's (pos, quat) so that the closed handle lands in the ranges."""
+        """Sample the cabinet's (pos, yaw quat) so that the closed handle lands in the ranges."""
         c: OpenDrawerConfig = self._config
         k_dx, k_y, k_yaw = jax.random.split(rng, 3)
         dx = jax.random.uniform(k_dx, (), minval=c.handle_dx_range[0], maxval=c.handle_dx_range[1])
@@ -237,13 +253,12 @@ class OpenDrawer(MjxTask):
         cab_pos, cab_quat = self.cabinet_pose(k_cab)
         qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
         qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(robot_q).at[self.drawer_qpos].set(0.0)
+        yaw = 2.0 * jnp.arctan2(cab_quat[3], cab_quat[0])
+        qpos = qpos.at[self.cab_qpos:self.cab_qpos + 3].set(jnp.stack([cab_pos[0], cab_pos[1],
+                                                                         yaw]))
         data = mjx.make_data(self._mjx_model)
         data = data.replace(
-            qpos=qpos,
-            ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]),
-            mocap_pos=data.mocap_pos.at[self.cabinet_mocap].set(cab_pos),
-            mocap_quat=data.mocap_quat.at[self.cabinet_mocap].set(cab_quat),
-        )
+            qpos=qpos, ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]))
         data = mjx.forward(self._mjx_model, data)
         obs, terms = self._observe(data)
         metrics = {f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS}
@@ -280,12 +295,12 @@ class OpenDrawer(MjxTask):
     # -- task quantities ---------------------------------------------------------------------
     def drawer_state(self, data: mjx.Data) -> dict:
         """Drawer joint q, q-dot, handle position, slide direction (world) and TCP position."""
-        quat = data.mocap_quat[self.cabinet_mocap]
+        yaw = data.qpos[self.cab_qpos + 2]
         return {
             "q": data.qpos[self.drawer_qpos],
             "qdot": data.qvel[self.drawer_dof],
             "handle_pos": data.site_xpos[self.handle_site],
-            "slide_dir": bm.rotate(jnp.array([-1.0, 0.0, 0.0]), quat),
+            "slide_dir": jnp.stack([-jnp.cos(yaw), -jnp.sin(yaw), 0.0 * yaw]),
             "tcp_pos": data.site_xpos[self.idx.tcp_site],
         }
 

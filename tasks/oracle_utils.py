@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from brax import math as bm
+
 from rzjax.tasks import panda
 
 __all__ = [

@@ -23,12 +23,15 @@ Deviations from ManiSkill (documented for the README):
 * **Grasp test.** ``is_grasping(peg, max_angle=20)`` is computed from MJX contacts: each
   finger pad's summed pyramidal normal force on the peg >= 0.5 N with the contact normal
   within 20 degrees of the finger's closing axis.
-* **Contacts** are explicit pairs only: pads-peg, peg-4 walls, peg-table, pads-table; the hand
+* **Contacts** are explicit pairs only: pads-peg, peg-4 walls, peg-table, pads-table (the pads
+  are capsules inside the fingers' rubber-tip boxes, see ``add_capsule_pads``); the hand
   and arm pass through the peg and box (ManiSkill's arm meshes rarely touch them). Pair
   friction is the average of both materials (PhysX's combine rule): pads-peg 1.15, peg-box and
   peg-table 0.3.
 * **Physics step** 0.005 s (10 substeps per 0.05 s control step, implicitfast, 4 Newton
   iterations) instead of PhysX's 0.01 s; the peg is a box-box contact with 3 mm clearance.
+  Pair contacts use solref 0.01 / solimp 0.99-0.995 and every Panda joint gets armature 0.5
+  (``stiffen_panda``): with MuJoCo's defaults the fingers' PD push sank through the peg.
 
 ``progress`` = 0.5 approach + 0.5 depth: approach = 1 - |head - hole entrance| / 0.5 m
 (clipped, 1 once inside), depth = how far the head is between the entrance (0) and the success
@@ -47,6 +50,7 @@ import numpy as np
 from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
+
 from rzjax.tasks import panda, scene
 from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
 
@@ -160,12 +164,12 @@ def finger_forces(data: mjx.Data, pad: int, obj: int):
     return jnp.sum(force), normal
 
 
-def is_grasping(data: mjx.Data, idx: panda.PandaIndices, obj: int, max_angle_deg: float):
+def is_grasping(data: mjx.Data, idx: panda.PandaIndices, pads, obj: int, max_angle_deg: float):
     """Both pads press ``obj`` with >= 0.5 N along (within ``max_angle``) the closing axis."""
     closing = data.xmat[idx.hand_body][:, 1]  # hand +y: the fingers' opening axis
     cos_max = math.cos(math.radians(max_angle_deg))
     ok = []
-    for pad in (idx.left_pad, idx.right_pad):
+    for pad in pads:
         f, n = finger_forces(data, pad, obj)
         cos = jnp.abs(n @ closing) / (jnp.linalg.norm(n) + 1e-9)
         ok.append((f >= 0.5) & (cos >= cos_max))
@@ -185,6 +189,7 @@ class PegInsertion(MjxTask):
         m = self._mj_model
         self.idx = panda.PandaIndices.from_model(m)
         self.peg_geom = m.geom("peg").id
+        self.pads = (m.geom("left_cpad").id, m.geom("right_cpad").id)
         self.peg_qpos = int(m.jnt_qposadr[m.joint("peg_joint").id])
         self.peg_dof = int(m.jnt_dofadr[m.joint("peg_joint").id])
         self.box_mocap = int(m.body_mocapid[m.body("box").id])
@@ -218,12 +223,13 @@ class PegInsertion(MjxTask):
         scene.add_camera(spec, "base_camera", (0.0, -0.3, 0.2), (0.0, 0.0, 0.1), math.pi / 2)
 
         # Explicit pairs only: every other geom collides with nothing.
+        pads = add_capsule_pads(spec)
         for g in spec.geoms:
             g.contype, g.conaffinity = 0, 0
-        pairs = [(p, "peg", PAD_PEG_FRICTION) for p in ("left_pad", "right_pad")]
+        pairs = [(p, "peg", PAD_PEG_FRICTION) for p in pads]
         pairs += [("peg", f"box_wall{k}", scene.DEFAULT_FRICTION) for k in range(4)]
         pairs += [("peg", "table_top", scene.DEFAULT_FRICTION)]
-        pairs += [(p, "table_top", PAD_PEG_FRICTION) for p in ("left_pad", "right_pad")]
+        pairs += [(p, "table_top", PAD_PEG_FRICTION) for p in pads]
         for g1, g2, mu in pairs:
             spec.add_pair(name=f"{g1}-{g2}", geomname1=g1, geomname2=g2, condim=3,
                           friction=(mu, mu, 0.005, 0.0001, 0.0001), solref=PAIR_SOLREF,
@@ -237,8 +243,8 @@ class PegInsertion(MjxTask):
         """pd_joint_delta_pos: 7 arm deltas + 1 gripper."""
         return panda.ACTION_SIZE
 
-    def reset(self, rng: jax.Array) -> State:
-        """Sample robot, peg and box poses (ManiSkill's distributions) and return the state."""
+    def sample_init(self, rng: jax.Array) -> dict:
+        """ManiSkill's initial distribution: robot qpos (9), peg pose (7), box pos and quat."""
         c: PegInsertionConfig = self._config
         k_robot, k_peg, k_pyaw, k_box, k_byaw = jax.random.split(rng, 5)
         robot_q = panda.rest_qpos(k_robot, c.robot_init_qpos_noise, j7=-math.pi / 4)
@@ -250,17 +256,29 @@ class PegInsertion(MjxTask):
                                     maxval=jnp.array(c.box_xy_high))
         box_yaw = jax.random.uniform(k_byaw, (), minval=c.box_yaw_range[0],
                                      maxval=c.box_yaw_range[1])
+        return {
+            "robot_q": robot_q,
+            "peg_pose": jnp.concatenate([peg_xy, jnp.array([c.peg_half_width]),
+                                         _yaw_quat(peg_yaw)]),
+            "box_pos": jnp.concatenate([box_xy, jnp.array([c.peg_half_length])]),
+            "box_quat": _yaw_quat(box_yaw),
+            "peg_yaw": peg_yaw,
+            "box_yaw": box_yaw,
+        }
+
+    def reset(self, rng: jax.Array) -> State:
+        """Sample robot, peg and box poses (ManiSkill's distributions) and return the state."""
+        init = self.sample_init(rng)
+        robot_q = init["robot_q"]
         qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
         qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(robot_q)
-        peg_pose = jnp.concatenate([peg_xy, jnp.array([c.peg_half_width]), _yaw_quat(peg_yaw)])
-        qpos = qpos.at[self.peg_qpos:self.peg_qpos + 7].set(peg_pose)
+        qpos = qpos.at[self.peg_qpos:self.peg_qpos + 7].set(init["peg_pose"])
         data = mjx.make_data(self._mjx_model)
         data = data.replace(
             qpos=qpos,
             ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]),
-            mocap_pos=data.mocap_pos.at[self.box_mocap].set(
-                jnp.concatenate([box_xy, jnp.array([c.peg_half_length])])),
-            mocap_quat=data.mocap_quat.at[self.box_mocap].set(_yaw_quat(box_yaw)),
+            mocap_pos=data.mocap_pos.at[self.box_mocap].set(init["box_pos"]),
+            mocap_quat=data.mocap_quat.at[self.box_mocap].set(init["box_quat"]),
         )
         data = mjx.forward(self._mjx_model, data)
         obs, terms = self._observe(data)
@@ -311,7 +329,7 @@ class PegInsertion(MjxTask):
         """Reward terms, success and head position in the hole frame for ``data``."""
         c: PegInsertionConfig = self._config
         p = self.poses(data)
-        grasped = is_grasping(data, self.idx, self.peg_geom, 20.0)
+        grasped = is_grasping(data, self.idx, self.pads, self.peg_geom, 20.0)
         return peg_terms(p["tcp_pos"], p["peg_pos"], p["peg_quat"], p["box_pos"], p["box_quat"],
                          grasped, c.peg_half_length, jnp.asarray(c.hole_offset),
                          c.peg_half_width + c.clearance)
@@ -349,6 +367,26 @@ def stiffen_panda(spec: mujoco.MjSpec, armature: float = PANDA_ARMATURE) -> None
     """Give every Panda joint ``armature`` so contacts hold against its implicit PD damping."""
     for name in panda.JOINTS:
         spec.joint(name).armature = armature
+
+
+def add_capsule_pads(spec: mujoco.MjSpec) -> tuple[str, str]:
+    """Add a capsule contact pad inside each finger's rubber tip; returns their geom names.
+
+    The capsule runs along the finger's x (across the tip), its inner surface flush with the
+    box pad's. Capsule-box contacts are analytic in MJX; the box-box pad contact let a
+    squeezed peg be ejected there.
+    """
+    names = []
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        pad = spec.geom(f"{side}_pad")
+        y, z = sign * 0.0076, float(pad.pos[2])
+        spec.body(f"panda_{side}finger").add_geom(
+            name=f"{side}_cpad", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=(0.0076, 0.0, 0.0),
+            fromto=(-0.008, y, z, 0.008, y, z), group=3, rgba=(0, 0, 0, 0), density=0.0,
+            friction=(panda.FINGER_FRICTION, 0.005, 0.0001), **scene.VISUAL_BITS,
+        )
+        names.append(f"{side}_cpad")
+    return names[0], names[1]
 
 
 def _yaw_quat(yaw: jax.Array) -> jax.Array:

@@ -12,12 +12,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from brax import math as bm
+
 from rzjax.tasks.base import Oracle
 from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
 GRASP_OFFSET = 0.045  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.08
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
+GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase
 PHASE_LIMITS = ((30, 0.05), (10, 0.03), (7, 0.02), (8, 0.03), (35, 0.04), (60, 0.012))
 
@@ -69,7 +71,8 @@ def oracle(task) -> Oracle:
                                  lift[0], align[0], insert[0]])
         targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, lift[1], align[1], insert[1]])
         # Close over four steps: slamming the pads at full PD speed can eject the peg in MJX.
-        grip = jnp.where(phase > 2, -1.0, jnp.where(phase == 2, 1.0 - 0.5 * t, 1.0))
+        ramp = jnp.maximum(1.0 - 0.5 * t, GRIP_CLOSED)
+        grip = jnp.where(phase > 2, GRIP_CLOSED, jnp.where(phase == 2, ramp, 1.0))
         max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
         action = pose_step_action(task.mjx_model, data, task.idx, targets_pos[phase],
                                   targets_mat[phase], grip, max_dp=max_dp, max_dr=0.3)
@@ -81,7 +84,7 @@ def oracle(task) -> Oracle:
         h_pre = box_mat.T @ (head - (hole - STANDOFF * x_box))
         tilt = jnp.linalg.norm(mat_to_rotvec(box_mat @ peg_mat.T))
         done = jnp.stack([
-            (err < 0.015) & (rot_err < 0.1),
+            (err < 0.02) & (rot_err < 0.15),
             err < 0.006,
             t >= 6,
             p["peg_pos"][2] > hole[2] - 0.02,
