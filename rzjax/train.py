@@ -87,6 +87,9 @@ def train_one(
     from rzjax.reward import make_wrap_env_fn
 
     brax_compat.install()
+    if jax.process_index() > 0:  # multi-host: only process 0 logs into out_dir itself
+        out_dir = os.path.join(out_dir, f"process{jax.process_index()}")
+        show_progress = False
     env = env if env is not None else make_env(task)
     episode_length = int(env.episode_length) if hasattr(env, "episode_length") else 50
     ppo.validate(jax.device_count())

@@ -109,7 +109,8 @@ class PointMass(Env):
         dist = self._dist(data)
         success = (dist < 0.03).astype(jnp.float32)
         reward = 1.0 - jnp.tanh(5.0 * dist)
-        metrics = {"success": success, "reward/dist": reward}
+        metrics = dict(state.metrics)  # keep keys outer wrappers added (e.g. Brax's EvalWrapper)
+        metrics.update({"success": success, "reward/dist": reward})
         return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward,
                              done=success, metrics=metrics)
 
