@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--skip-missing-tasks",
         action="store_true",
-        help="drop tasks that fail to load (named in the report) instead of failing",
+        help="drop tasks that fail to load or whose oracle never succeeds (named in the report)",
     )
     p.add_argument("--seeds", type=int, default=None, help="seeded variant: episodes per task (20)")
     p.add_argument("--stages", type=int, default=11, help="seeded variant: completion stages")
@@ -66,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="list[str] -> float[N,D] for captions and goals (default: CLIP text tower)",
     )
     p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument(
+        "--max-attempts",
+        type=int,
+        default=None,
+        help="seeds tried per task before giving up (default 2x needed, at least needed + 2)",
+    )
     p.add_argument(
         "--rollout-batch",
         type=int,
@@ -161,6 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         first_seed=a.first_seed,
         rollout_batch=a.rollout_batch,
         skip_failed_tasks=a.skip_missing_tasks,
+        max_attempts=a.max_attempts,
         baselines=tuple(baselines),
     )
     captioner = _import(a.captioner) if a.captioner else None

@@ -61,6 +61,7 @@ class BenchConfig:
     rollout_batch: int | None = None  # seeds per vmapped rollout; None = all needed at once
     baselines: tuple[tuple[str, str], ...] = ()  # VLM-RM baseline prompt overrides
     skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
+    max_attempts: int | None = None  # seeds tried per task; None = 2x needed (>= needed + 2)
 
     def __post_init__(self):
         if not self.tasks:
@@ -146,6 +147,7 @@ def run_benchmark(
                 hw=(config.height, config.width),
                 first_seed=config.first_seed,
                 batch=config.rollout_batch,
+                max_attempts=config.max_attempts,
                 log=log,
             )
         except NoSuccessError as e:
