@@ -2,7 +2,7 @@
 
 Pure JAX through the task's own 8-D action. Phases: 0 pre-grasp 8 cm in front of the handle
 (gripper pointing into the cabinet, fingers closing horizontally around the vertical bar),
-1 approach, 2 close, 3 pull along the slide axis to 92 % of the travel, 4 hold still.
+1 approach, 2 close, 3 pull along the slide axis to 85 % of the travel, 4 hold still.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from rzjax.tasks.base import Oracle
 from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
 PRE_GRASP = 0.08
-PULL_FRACTION = 0.92
+PULL_FRACTION = 0.85
 GRIP_CLOSED = -0.5
 # (max steps, max TCP metres per step) of each phase
 PHASE_LIMITS = ((40, 0.05), (12, 0.03), (5, 0.01), (45, 0.02), (1000, 0.02))
@@ -32,11 +32,11 @@ def oracle(task) -> Oracle:
         tcp_mat = data.site_xmat[task.idx.tcp_site].reshape(3, 3)
         phase, t = ostate["phase"], ostate["t"]
         slide = s["slide_dir"]
-        # TCP z into the cabinet, closing axis (TCP y) horizontal across the vertical bar, with
-        # the sign nearest the current hand (a pitch-only turn from the rest pose).
+        # TCP z into the cabinet, closing axis (TCP y) horizontal across the vertical bar. Of
+        # the two signs only this one is reachable from the rest pose without the damped
+        # least-squares path running into the wrist limits (checked offline over the ranges).
         z = -slide
-        y = jnp.cross(jnp.array([0.0, 0.0, 1.0]), slide)
-        y = y * jnp.where(y @ tcp_mat[:, 1] < 0, -1.0, 1.0)
+        y = jnp.cross(slide, jnp.array([0.0, 0.0, 1.0]))
         grasp_mat = jnp.stack([jnp.cross(y, z), y, z], axis=1)
         closed_handle = s["handle_pos"] - s["q"] * slide
         targets = jnp.stack([
@@ -55,7 +55,7 @@ def oracle(task) -> Oracle:
         err = jnp.linalg.norm(targets[phase] - s["tcp_pos"])
         rot_err = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
         done = jnp.stack([
-            (err < 0.015) & (rot_err < 0.1),
+            (err < 0.03) & (rot_err < 0.2),
             err < 0.004,
             t >= 4,
             s["q"] >= (PULL_FRACTION - 0.03) * travel,

@@ -2,9 +2,9 @@
 
 Pure JAX through the task's own 8-D pd_joint_delta_pos action. A phase counter in the oracle
 state walks through: 0 above the grasp point, 1 descend, 2 close, 3 lift, 4 align the peg with
-the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the wanted TCP pose
-is the wanted peg pose composed with the measured peg-to-TCP transform, so slip in the hand is
-corrected every step.
+the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the hand stays
+top-down and turns by the measured peg-to-hole yaw error, and the TCP moves by the measured error
+of the peg's head, so slip in the hand is corrected every step.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from brax import math as bm
 from rzjax.tasks.base import Oracle
 from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
-GRASP_OFFSET = 0.045  # grasp this far from the peg centre toward the tail
+GRASP_OFFSET = 0.02  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.08
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
@@ -31,6 +31,23 @@ def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
     y = y / jnp.linalg.norm(y)
     z = jnp.array([0.0, 0.0, -1.0])
     return jnp.stack([jnp.cross(y, z), y, z], axis=1)
+
+
+def _heading(v: jax.Array) -> jax.Array:
+    """Yaw of a vector's horizontal part."""
+    return jnp.arctan2(v[1], v[0])
+
+
+def _wrap(a: jax.Array) -> jax.Array:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def _top_down_heading(heading: jax.Array) -> jax.Array:
+    """TCP frame pointing down whose x axis has the given world heading."""
+    x = jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
+    z = jnp.array([0.0, 0.0, -1.0])
+    return jnp.stack([x, jnp.cross(z, x), z], axis=1)
 
 
 def oracle(task) -> Oracle:
@@ -56,20 +73,21 @@ def oracle(task) -> Oracle:
         grasp = p["peg_pos"] - GRASP_OFFSET * peg_mat[:, 0]
         grasp_mat = _top_down(peg_mat, tcp_mat)
 
-        # Peg-servo targets: wanted peg pose -> wanted TCP pose via the measured grasp.
-        def via_peg(peg_pos_des, peg_mat_des):
-            rel = peg_mat_des @ peg_mat.T
-            return peg_pos_des + rel @ (tcp_pos - p["peg_pos"]), rel @ tcp_mat
-
-        lift_pos = p["peg_pos"].at[2].set(jnp.maximum(hole[2], p["peg_pos"][2]))
-        lift = via_peg(lift_pos, peg_mat)
-        pre_peg = hole - (2 * length + STANDOFF) * x_box
-        align = via_peg(pre_peg, box_mat)
-        insert = via_peg(hole - (length - 0.01) * x_box, box_mat)
+        # Carrying: the hand stays top-down and turns about world z by the peg-to-hole yaw
+        # error; the TCP moves by the error of a peg point (the head once aligning), so slip in
+        # the hand is corrected every step without servoing the grasp's compliant tilt.
+        yaw_err = _wrap(_heading(x_box) - _heading(peg_mat[:, 0]))
+        carry_mat = _top_down_heading(_heading(tcp_mat[:, 0]) + yaw_err)
+        head = p["peg_pos"] + length * peg_mat[:, 0]
+        lift_pos = tcp_pos.at[2].add(jnp.maximum(hole[2] - p["peg_pos"][2], 0.0))
+        pre_head = hole - (length + STANDOFF) * x_box
+        align_pos = tcp_pos + (pre_head - head)
+        insert_pos = tcp_pos + (hole + 0.01 * x_box - head)
 
         targets_pos = jnp.stack([grasp + jnp.array([0, 0, PRE_GRASP_HEIGHT]), grasp, grasp,
-                                 lift[0], align[0], insert[0]])
-        targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, lift[1], align[1], insert[1]])
+                                 lift_pos, align_pos, insert_pos])
+        targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, carry_mat, carry_mat,
+                                 carry_mat])
         # Close over four steps: slamming the pads at full PD speed can eject the peg in MJX.
         ramp = jnp.maximum(1.0 - 0.5 * t, GRIP_CLOSED)
         grip = jnp.where(phase > 2, GRIP_CLOSED, jnp.where(phase == 2, ramp, 1.0))
@@ -80,15 +98,13 @@ def oracle(task) -> Oracle:
         # Phase transitions from measured errors, with per-phase time limits.
         err = jnp.linalg.norm(targets_pos[phase] - tcp_pos)
         rot_err = jnp.linalg.norm(mat_to_rotvec(targets_mat[phase] @ tcp_mat.T))
-        head = p["peg_pos"] + length * peg_mat[:, 0]
-        h_pre = box_mat.T @ (head - (hole - STANDOFF * x_box))
-        tilt = jnp.linalg.norm(mat_to_rotvec(box_mat @ peg_mat.T))
+        h_pre = box_mat.T @ (head - pre_head)
         done = jnp.stack([
             (err < 0.02) & (rot_err < 0.15),
             err < 0.006,
             t >= 6,
             p["peg_pos"][2] > hole[2] - 0.02,
-            (jnp.linalg.norm(h_pre) < 0.004) & (tilt < 0.05),
+            (jnp.linalg.norm(h_pre) < 0.004) & (jnp.abs(yaw_err) < 0.03),
             jnp.array(False),
         ])[phase]
         limit = jnp.asarray([lim[0] for lim in PHASE_LIMITS])[phase]
