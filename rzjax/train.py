@@ -178,11 +178,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         ppo, rz = configs_from_args(args, ppo_config)
-        if args.distributed:
-            import jax
-
-            jax.distributed.initialize()
         import jax
+
+        if args.distributed:
+            jax.distributed.initialize()
+        if args.compilation_cache:
+            jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
         ppo.validate(jax.device_count())
     except ValueError as e:

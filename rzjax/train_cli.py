@@ -69,6 +69,8 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     o.add_argument("--no-train-metrics", action="store_true",
                    help="skip the per-update host callback with training-episode metrics")
     o.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    o.add_argument("--compilation-cache", default=None, metavar="DIR",
+                   help="JAX persistent compilation cache (later seeds / reruns skip XLA compile)")
     o.add_argument("--distributed", action="store_true",
                    help="call jax.distributed.initialize() first (multi-host)")
     return p
