@@ -76,9 +76,8 @@ def test_oracle_potential_rises_along_toy_oracle():
                     reason="push_cube's MJX step + oracle compile take ~10 min on CPU; "
                            "set RZJAX_SLOW_TESTS=1 (the toy test above checks the mechanism)")
 def test_oracle_potential_rises_along_push_cube_oracle():
-    from rzjax.tasks.base import oracle
-
     from rzjax import tasks
+    from rzjax.tasks.base import oracle
 
     env = tasks.make("push_cube")
     orc = oracle(env)
