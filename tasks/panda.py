@@ -12,6 +12,8 @@ Model (``panda_v1``):
 * Collisions (``ROBOT`` bits of ``tasks.scene``): only a box pad at each finger tip (the URDF's
   "rubber tip" box, friction 2.0 as ManiSkill's finger material) and a hand capsule. The arm
   links never collide (ManiSkill's arm meshes rarely touch anything in these tasks).
+* Arm and finger joints get armature 0.1 (MuJoCo stability at 0.01 s steps and working
+  finger contacts; see ``ARM_ARMATURE``, ``FINGER_ARMATURE``).
 * ``gravcomp=1`` on every robot body: ManiSkill disables gravity on the robot links.
 * Position actuators kp 1000, kv 100, force +-100 on the 7 arm joints and on each finger (the
   two finger actuators receive the same target, as ManiSkill's mimic controller).
@@ -31,10 +33,11 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+
 from rzjax.tasks import cache
 from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
 
-PANDA_KEY = "panda_v2"
+PANDA_KEY = "panda_v4"
 BASE_POS = (-0.615, 0.0, 0.0)
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
@@ -45,6 +48,13 @@ KP, KV, FORCE_LIMIT = 1000.0, 100.0, 100.0
 ARM_DELTA = 0.1  # rad per control step at |a| = 1.
 GRIPPER_LOW, GRIPPER_HIGH = -0.01, 0.04
 FINGER_FRICTION = 2.0
+# Rotor inertia on the arm joints (Menagerie's Panda value). PhysX's reduced-coordinate drives
+# stay stable without it, but MuJoCo's force-limited kp=1000 drive on the light wrist joints
+# oscillates at 0.01 s steps (the clamp removes the implicit damping) without it.
+ARM_ARMATURE = 0.1
+# Finger armature: with the 15 g fingers, kv = 100 and implicitfast, the constraint solver sees
+# the (explicit) damping force as already stopping the finger and applies no contact force.
+FINGER_ARMATURE = 0.1
 ACTION_SIZE = 8
 
 WHITE = (0.93, 0.93, 0.93, 1.0)
@@ -163,6 +173,7 @@ def _build_panda_xml() -> str:
             range=(float(lim.get("lower")), float(lim.get("upper"))),
             limited=mujoco.mjtLimited.mjLIMITED_TRUE,
             damping=float(jn.find("dynamics").get("damping")),
+            armature=ARM_ARMATURE,
         )
         _add_link_visual(child, _read_stl(meshes / f"link{i}.stl"), name, ring=True)
         body = child
@@ -210,6 +221,7 @@ def _build_panda_xml() -> str:
             range=(float(lim.get("lower")), float(lim.get("upper"))),
             limited=mujoco.mjtLimited.mjLIMITED_TRUE,
             damping=float(jn.find("dynamics").get("damping")),
+            armature=FINGER_ARMATURE,
         )
         boxes = links[lname].findall("collision")
         for k, col in enumerate(boxes):
@@ -398,12 +410,16 @@ def ik_action(
     *,
     damping: float = 0.05,
     rot_weight: float = 0.5,
+    gain: float = 1.0,
+    preserve_direction: bool = False,
 ) -> jax.Array:
     """One damped-least-squares step toward a TCP pose, as an 8-D pd_joint_delta_pos action.
 
     ``target_mat`` (3x3, columns = world axes of the desired TCP frame) may be None for a
     position-only target. ``gripper`` is the raw gripper action in [-1, 1]. Uses ``mjx.jac`` at
-    the TCP point on the hand body; the data must hold current kinematics.
+    the TCP point on the hand body; the data must hold current kinematics. ``gain`` scales the
+    joint step; ``preserve_direction`` scales the 7 arm actions together (instead of clipping
+    each) so the commanded joint-space direction is kept.
     """
     from mujoco import mjx
 
@@ -421,5 +437,8 @@ def ik_action(
         err = jnp.concatenate([err_p, rot_weight * err_r])
     jjt = jac @ jac.T + damping**2 * jnp.eye(jac.shape[0])
     dq = jac.T @ jnp.linalg.solve(jjt, err)
-    a_arm = jnp.clip(dq / ARM_DELTA, -1.0, 1.0)
+    a_arm = gain * dq / ARM_DELTA
+    if preserve_direction:
+        a_arm = a_arm / jnp.maximum(1.0, jnp.max(jnp.abs(a_arm)))
+    a_arm = jnp.clip(a_arm, -1.0, 1.0)
     return jnp.concatenate([a_arm, jnp.reshape(gripper, (1,))]).astype(jnp.float32)

@@ -1,0 +1,202 @@
+"""State-only env throughput of every rzjax task in MJX vs MuJoCo CPU (one core).
+
+Each row steps ``jit(vmap(step))`` inside one ``lax.scan`` with uniform random actions in
+[-1, 1] (no auto-reset: state-only physics + reward + observation cost). The baseline of the
+same run is MuJoCo's C ``mj_step`` on one CPU core for the same model and controller (the
+task's substeps per control step, random pd_joint_delta_pos targets), so each row reports
+``ratio = mjx env-steps/s / cpu env-steps/s``. Tasks that fail to build are listed with the
+error and skipped.
+
+    python bench/env_throughput.py                          # GPU: 1024 / 4096 / 8192 envs
+    python bench/env_throughput.py --tasks push_cube --envs 4096
+    python bench/env_throughput.py --quick                  # CPU smoke test (tiny sizes)
+
+Writes results/env_throughput/{results.csv,results.json} and prints a table.
+Goal (issue 4): >= 300k env-steps/s for push_cube at 4096 envs on one H100.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import platform
+import sys
+import time
+import traceback
+
+GOAL = {"push_cube": (4096, 300_000)}
+FIELDS = ["task", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
+          "cpu_env_steps_per_s", "ratio", "substeps", "device", "note"]
+
+
+def _parse():
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="tiny sizes, CPU smoke test")
+    ap.add_argument("--tasks", default="", help="comma list (default: all registered tasks)")
+    ap.add_argument("--envs", default="1024,4096,8192")
+    ap.add_argument("--steps", type=int, default=100, help="control steps per timed scan")
+    ap.add_argument("--repeats", type=int, default=3, help="timed scans per row (best kept)")
+    ap.add_argument("--cpu-steps", type=int, default=400, help="control steps of the CPU baseline")
+    ap.add_argument("--out", default="results/env_throughput")
+    return ap.parse_args()
+
+
+def cpu_baseline(env, steps: int, seed: int = 0) -> float:
+    """MuJoCo C env-steps/s on one core: random pd_joint_delta_pos actions, same substeps."""
+    import jax
+    import mujoco
+    import numpy as np
+
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    d0 = jax.jit(env.reset)(jax.random.PRNGKey(seed)).pipeline_state
+    d.qpos[:] = np.asarray(d0.qpos)
+    d.ctrl[:] = np.asarray(d0.ctrl)
+    if m.nmocap:
+        d.mocap_pos[:] = np.asarray(d0.mocap_pos)
+        d.mocap_quat[:] = np.asarray(d0.mocap_quat)
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1, 1, (steps, env.action_size))
+    ctrl_fn = _cpu_controller(env)
+    n_sub = env.config.n_substeps
+    t = time.perf_counter()
+    for k in range(steps):
+        d.ctrl[:] = ctrl_fn(d, actions[k])
+        for _ in range(n_sub):
+            mujoco.mj_step(m, d)
+    return steps / (time.perf_counter() - t)
+
+
+def _cpu_controller(env):
+    """The task's action -> ctrl map in NumPy (Panda delta-joint, or the task's own map)."""
+    import numpy as np
+
+    idx = getattr(env, "idx", None)
+    if idx is not None and env.action_size == 8:  # Panda pd_joint_delta_pos
+        qadr = np.asarray(idx.qpos)
+
+        def panda_ctrl(d, a):
+            q = d.qpos[qadr]
+            g = 0.015 + 0.025 * a[7]
+            return np.concatenate([q[:7] + 0.1 * a[:7], [g, g]])[: len(d.ctrl)]
+
+        return panda_ctrl
+    cpu_ctrl = getattr(env, "cpu_ctrl", None)  # tasks with other controllers may provide one
+    if cpu_ctrl is not None:
+        return cpu_ctrl
+    lo, hi = env.mj_model.actuator_ctrlrange.T
+    return lambda d, a: lo + (hi - lo) * (np.resize(a, len(lo)) + 1) / 2
+
+
+def mjx_row(env, n: int, steps: int, repeats: int) -> tuple[float, float, float]:
+    """(env-steps/s, compile s, best run s) of a scan of ``steps`` batched random steps."""
+    import jax
+    import jax.numpy as jnp
+
+    step = jax.vmap(env.step)
+
+    def rollout(state, rng):
+        def body(carry, _):
+            s, k = carry
+            k, sub = jax.random.split(k)
+            a = jax.random.uniform(sub, (n, env.action_size), minval=-1.0, maxval=1.0)
+            return (step(s, a), k), None
+
+        (state, _), _ = jax.lax.scan(body, (state, rng), None, length=steps)
+        return state
+
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
+    jax.block_until_ready(state)
+    t = time.perf_counter()
+    fn = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t
+    best = float("inf")
+    rng = jax.random.PRNGKey(2)
+    out = fn(state, rng)  # warm-up
+    jax.block_until_ready(out)
+    for r in range(repeats):
+        t = time.perf_counter()
+        out = fn(state, jax.random.fold_in(rng, r))
+        jax.block_until_ready(out.obs)
+        best = min(best, time.perf_counter() - t)
+    if not bool(jnp.all(jnp.isfinite(out.obs))):
+        raise FloatingPointError("non-finite observations after the timed rollout")
+    return n * steps / best, compile_s, best
+
+
+def main() -> int:
+    """Run the benchmark and write results; returns a process exit code."""
+    args = _parse()
+    import jax
+
+    import rzjax.tasks as tasks
+
+    if args.quick:
+        args.envs, args.steps, args.repeats, args.cpu_steps = "4,16", 5, 1, 40
+    names = [t for t in args.tasks.split(",") if t] or tasks.names()
+    envs = [int(x) for x in args.envs.split(",")]
+    device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
+    rows, skipped = [], {}
+    for name in names:
+        try:
+            env = tasks.make(name)
+        except Exception as exc:  # a task another helper has not finished: note and go on
+            skipped[name] = f"{type(exc).__name__}: {exc}"
+            print(f"[skip] {name}: {skipped[name]}", file=sys.stderr)
+            continue
+        cpu = cpu_baseline(env, args.cpu_steps)
+        for n in envs:
+            row = {"task": name, "num_envs": n, "steps": args.steps, "cpu_env_steps_per_s": cpu,
+                   "substeps": env.config.n_substeps, "device": device, "note": ""}
+            try:
+                sps, comp, run_s = mjx_row(env, n, args.steps, args.repeats)
+                row.update(env_steps_per_s=sps, compile_s=comp, run_s=run_s, ratio=sps / cpu)
+                goal = GOAL.get(name)
+                if goal and goal[0] == n:
+                    row["note"] = f"goal {goal[1]:,}/s: {'met' if sps >= goal[1] else 'NOT met'}"
+            except Exception as exc:  # e.g. out of memory at 8192 envs: keep the other rows
+                traceback.print_exc()
+                row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
+            rows.append(row)
+            print(_fmt(row), flush=True)
+    _write(args.out, rows, skipped, device)
+    print(_table(rows, skipped))
+    return 0
+
+
+def _fmt(r: dict) -> str:
+    sps = r.get("env_steps_per_s")
+    if sps is None:
+        return f"{r['task']:<14} {r['num_envs']:>6}  failed: {r['note']}"
+    return (f"{r['task']:<14} {r['num_envs']:>6} {sps:>14,.0f} {r['compile_s']:>9.1f} "
+            f"{r['cpu_env_steps_per_s']:>12,.0f} {r['ratio']:>8.1f}x  {r['note']}")
+
+
+def _table(rows, skipped) -> str:
+    head = (f"{'task':<14} {'envs':>6} {'env-steps/s':>14} {'compile s':>9} "
+            f"{'cpu 1-core/s':>12} {'ratio':>9}")
+    lines = [head, "-" * len(head)] + [_fmt(r) for r in rows]
+    lines += [f"skipped {k}: {v}" for k, v in skipped.items()]
+    return "\n".join(lines)
+
+
+def _write(out: str, rows, skipped, device: str) -> None:
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in FIELDS})
+    meta = {"device": device, "host": platform.node(), "python": sys.version.split()[0],
+            "baseline": "MuJoCo C mj_step, one CPU core, same model and controller",
+            "skipped": skipped, "rows": rows}
+    with open(os.path.join(out, "results.json"), "w") as f:
+        json.dump(meta, f, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,140 @@
+"""Success rate of every task's scripted oracle over random seeds, in MJX (vmapped).
+
+One compiled ``lax.scan`` runs a whole episode for all seeds at once; the same compiled
+function also runs the named baseline, a uniform-random policy on the same seeds (the action
+source is picked by a traced flag, so both share one compilation). A task passes when its
+oracle succeeds (ManiSkill's success at any step of the episode) on >= 90% of the seeds.
+
+    python bench/oracle_success.py                      # all tasks, 100 seeds
+    python bench/oracle_success.py --tasks push_cube --seeds 20
+    python bench/oracle_success.py --quick              # CPU smoke test (8 seeds)
+
+Writes results/oracle_success/{results.csv,results.json} and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+import traceback
+
+REQUIRED = 0.9
+FIELDS = ["task", "seeds", "oracle_success", "random_success", "mean_first_success_step",
+          "episode_length", "nan_episodes", "compile_s", "run_s", "passed", "device", "note"]
+
+
+def _parse():
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="8 seeds (CPU smoke test)")
+    ap.add_argument("--tasks", default="", help="comma list (default: all registered tasks)")
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--out", default="results/oracle_success")
+    return ap.parse_args()
+
+
+def evaluate(env, seeds) -> dict:
+    """Oracle and random-policy success of ``env`` on integer ``seeds`` (one compilation)."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from rzjax.tasks.base import oracle
+
+    orc = oracle(env)
+
+    def episode(key, use_oracle):
+        state = env.reset(key)
+        ostate = orc.init(state)
+
+        def body(carry, k):
+            s, o = carry
+            a_orc, o = orc.act(o, s)
+            a_rnd = jax.random.uniform(k, (env.action_size,), minval=-1.0, maxval=1.0)
+            s = env.step(s, jnp.where(use_oracle, a_orc, a_rnd))
+            return (s, o), (s.metrics["success"], s.metrics["nan"])
+
+        ks = jax.random.split(jax.random.fold_in(key, 7), env.episode_length)
+        _, (succ, nan) = jax.lax.scan(body, (state, ostate), ks)
+        return succ, nan
+
+    keys = jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
+    run = jax.jit(jax.vmap(episode, in_axes=(0, None)))
+    t = time.perf_counter()
+    compiled = run.lower(keys, jnp.asarray(True)).compile()
+    compile_s = time.perf_counter() - t
+    t = time.perf_counter()
+    succ, nan = jax.block_until_ready(compiled(keys, jnp.asarray(True)))
+    run_s = time.perf_counter() - t
+    rsucc, _ = compiled(keys, jnp.asarray(False))
+    succ, nan, rsucc = np.asarray(succ), np.asarray(nan), np.asarray(rsucc)
+    once = succ.max(axis=1) > 0
+    first = np.where(once, np.argmax(succ > 0, axis=1), -1)
+    return {
+        "oracle_success": float(once.mean()),
+        "random_success": float((rsucc.max(axis=1) > 0).mean()),
+        "mean_first_success_step": float(first[once].mean()) if once.any() else float("nan"),
+        "nan_episodes": int((nan.max(axis=1) > 0).sum()),
+        "failed_seeds": [int(s) for s, ok in zip(seeds, once, strict=True) if not ok],
+        "compile_s": compile_s,
+        "run_s": run_s,
+    }
+
+
+def main() -> int:
+    """Evaluate the oracles, write results; exit code 1 when any oracle is below 90%."""
+    args = _parse()
+    import jax
+
+    import rzjax.tasks as tasks
+
+    if args.quick:
+        args.seeds = 8
+    names = [t for t in args.tasks.split(",") if t] or tasks.names()
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
+    rows = []
+    for name in names:
+        row = {"task": name, "seeds": len(seeds), "device": device, "note": ""}
+        try:
+            env = tasks.make(name)
+            row["episode_length"] = env.episode_length
+            res = evaluate(env, seeds)
+            row.update(res)
+            row["passed"] = res["oracle_success"] >= REQUIRED
+            if res["failed_seeds"]:
+                row["note"] = f"failed seeds {res['failed_seeds'][:20]}"
+        except Exception as exc:  # a task without an oracle yet: note it and go on
+            traceback.print_exc()
+            row.update(passed=False, note=f"{type(exc).__name__}: {str(exc)[:200]}")
+        rows.append(row)
+        print(_fmt(row), flush=True)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=FIELDS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in FIELDS})
+    with open(os.path.join(args.out, "results.json"), "w") as f:
+        json.dump({"device": device, "required": REQUIRED, "baseline": "uniform random actions",
+                   "seeds": seeds, "rows": rows}, f, indent=1, default=float)
+    print("\n".join(_fmt(r) for r in rows))
+    return 0 if all(r.get("passed") for r in rows) else 1
+
+
+def _fmt(r: dict) -> str:
+    if "oracle_success" not in r:
+        return f"{r['task']:<14} failed: {r['note']}"
+    return (f"{r['task']:<14} oracle {r['oracle_success']:6.1%}  random {r['random_success']:6.1%}"
+            f"  ({r['seeds']} seeds, first success step {r['mean_first_success_step']:.1f}/"
+            f"{r['episode_length']}, nan {r['nan_episodes']}, compile {r['compile_s']:.0f}s)"
+            f"  {'PASS' if r['passed'] else 'FAIL'}  {r['note']}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""PushCube-v1 in MJX: push the blue cube into the red/white target region (50 steps).
+
+Scene (ManiSkill ``push_cube.py``, maniskill_tasks.md section 2): the table scene, the Panda
+at (-0.615, 0, 0) in its rest pose (joint 7 = +pi/4, arm noise N(0, 0.02)), a 4 cm blue cube
+(half-size 0.02, density 1000 -> 0.064 kg) with xy ~ U([-0.1, 0.1]^2), z = 0.02, no yaw, and a
+visual-only target of five coaxial discs (radii r, 4r/5, ... r/5, r = 0.1, red/white) at the
+cube's xy + (0.2, 0) and z = 0.001 (a mocap body, so ``AutoResetWrapper`` restores it).
+
+Success: |cube_xy - goal_xy| < 0.1 and cube_z < 0.025. No fail condition; success ends the
+episode. Dense reward (the current version, maximum 4; ``reward`` = dense / 4):
+``(1 - tanh(5 d_reach)) + place * reached + place * z_term * reached`` with the push point
+cube + (-0.025, 0, 0), reached = d_reach < 0.01, place = 1 - tanh(5 |cube_xy - goal_xy|),
+z_term = 1 - tanh(5 |cube_z - 0.02|); 4 on success.
+
+Observation (35): qpos 9, qvel 9, tcp_pose 7, goal_pos 3, obj_pose 7 (poses xyz + wxyz).
+
+``progress`` = clip(1 - |cube_xy - goal_xy| / 0.2, 0, 1): 0 at reset (the goal is always
+0.2 m away), 0.5 at the success boundary, 1 with the cube at the target's centre.
+
+Physics (MJX deviations): sim_dt 0.01 s as ManiSkill (5 substeps per 0.05 s control step),
+implicitfast, 4 Newton iterations, 8 line-search iterations, elliptic cones (with pyramidal
+cones 4 iterations let the light cube's box-box contacts blow up in ~5% of pushes; elliptic
+cones also need 3 instead of 4 rows per contact). Explicit contact
+pairs only (pads-cube, hand-cube, cube-table, pads-table) with PhysX's averaged friction
+(pads-cube 1.15, cube-table 0.3); the arm links never collide; the table collides as the
+plane z = 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from mujoco import mjx
+
+from rzjax.tasks import panda, scene
+from rzjax.tasks.base import Oracle, TaskConfig
+from rzjax.tasks.panda_oracle import move_action
+from rzjax.tasks.panda_task import PandaTask, add_pairs, pair_friction
+
+CUBE_RGBA = (12 / 255, 42 / 255, 160 / 255, 1.0)
+RED = (194 / 255, 19 / 255, 22 / 255, 1.0)
+WHITE = (1.0, 1.0, 1.0, 1.0)
+DENSITY = 1000.0
+PUSH_Z = 0.022  # TCP height while pushing: pads span z in [0.013, 0.031], below tipping height
+PUSH_GRIPPER = -0.2  # fingers at 0.01 m: the two pads touch the cube face near both edges
+
+__all__ = ["PushCube", "PushCubeConfig"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PushCubeConfig(TaskConfig):
+    """PushCube-v1 constants (maniskill_tasks.md section 2) and MJX solver settings."""
+
+    episode_length: int = 50
+    sim_dt: float = 0.01
+    solver_iterations: int = 4
+    ls_iterations: int = 8
+    cone: str = "elliptic"
+    robot_init_qpos_noise: float = 0.02
+    cube_half_size: float = 0.02
+    cube_xy_range: float = 0.1  # xy ~ U([-range, range]^2)
+    goal_radius: float = 0.1
+    cube_friction: float = scene.DEFAULT_FRICTION
+
+    def __post_init__(self):
+        if self.sim_dt <= 0 or self.n_substeps < 1:
+            raise ValueError(f"sim_dt must be in (0, ctrl_dt={self.ctrl_dt}], got {self.sim_dt}")
+
+
+class PushCube(PandaTask):
+    """PushCube-v1: push the cube to the target (dense reward max 4, 50 steps)."""
+
+    name = "push_cube"
+    goal = "The cube is at the target position"
+    camera = "render_camera"
+    config_class = PushCubeConfig
+    reward_terms = ("reach", "place", "z_align")
+    max_dense = 4.0
+
+    def __init__(self, config: PushCubeConfig = PushCubeConfig()):
+        super().__init__(config)
+        m = self._mj_model
+        self.cube_body = m.body("cube").id
+        self.cube_qpos = int(m.jnt_qposadr[m.joint("cube_joint").id])
+        self.goal_mocap = int(m.body_mocapid[m.body("goal").id])
+
+    # -- model ---------------------------------------------------------------------------
+    def _build_mj_model(self) -> mujoco.MjModel:
+        c: PushCubeConfig = self._config
+        spec = panda.new_panda_spec(
+            sim_dt=c.sim_dt,
+            iterations=c.solver_iterations,
+            ls_iterations=c.ls_iterations,
+            cone=c.cone,
+        )
+        scene.add_table_scene(spec)
+        h = c.cube_half_size
+        cube = spec.worldbody.add_body(name="cube", pos=(0.0, 0.0, h))
+        cube.add_freejoint(name="cube_joint")
+        cube.add_geom(
+            name="cube",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=(h, h, h),
+            rgba=CUBE_RGBA,
+            density=DENSITY,
+            friction=(c.cube_friction, 0.005, 0.0001),
+            group=2,
+        )
+        goal = spec.worldbody.add_body(name="goal", pos=(0.2, 0.0, 0.001), mocap=True)
+        r = c.goal_radius
+        for k in range(5):  # coaxial discs, each a hair above the larger one (no z-fighting)
+            goal.add_geom(
+                name=f"goal_disc{k}",
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=(r * (5 - k) / 5, 0.0005, 0.0),
+                pos=(0.0, 0.0, 0.0002 * k),
+                rgba=RED if k % 2 == 0 else WHITE,
+                group=1,
+                **scene.VISUAL_BITS,
+            )
+        scene.add_camera(spec, "render_camera", (0.6, 0.7, 0.6), (0.0, 0.0, 0.35), 1.0)
+        scene.add_camera(spec, "base_camera", (0.3, 0.0, 0.6), (-0.1, 0.0, 0.1), math.pi / 2)
+        pad_cube = pair_friction(panda.FINGER_FRICTION, c.cube_friction)
+        add_pairs(
+            spec,
+            [
+                ("left_pad", "cube", pad_cube),
+                ("right_pad", "cube", pad_cube),
+                ("hand_capsule", "cube", pad_cube),
+                ("cube", "table_top", pair_friction(c.cube_friction, scene.DEFAULT_FRICTION)),
+                ("left_pad", "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
+                ("right_pad", "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
+            ],
+        )
+        return spec.compile()
+
+    # -- reset / terms -----------------------------------------------------------------------
+    def _sample(self, rng: jax.Array) -> mjx.Data:
+        c: PushCubeConfig = self._config
+        k_robot, k_cube = jax.random.split(rng)
+        robot_q = panda.rest_qpos(k_robot, c.robot_init_qpos_noise, j7=math.pi / 4)
+        xy = jax.random.uniform(k_cube, (2,), minval=-c.cube_xy_range, maxval=c.cube_xy_range)
+        qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[jnp.asarray(self._robot_qpos)].set(robot_q)
+        cube = jnp.concatenate([xy, jnp.array([c.cube_half_size, 1.0, 0.0, 0.0, 0.0])])
+        qpos = qpos.at[self.cube_qpos : self.cube_qpos + 7].set(cube)
+        goal = jnp.concatenate([xy + jnp.array([0.1 + c.goal_radius, 0.0]), jnp.array([0.001])])
+        mocap = jnp.zeros((self._mj_model.nmocap, 3)).at[self.goal_mocap].set(goal)
+        return self._initial_data(qpos, mocap_pos=mocap)
+
+    def cube_pose(self, data: mjx.Data) -> jax.Array:
+        """Cube [x, y, z, qw, qx, qy, qz] (same substep as the TCP, see panda_task)."""
+        return jnp.concatenate([data.xpos[self.cube_body], data.xquat[self.cube_body]])
+
+    def goal_pos(self, data: mjx.Data) -> jax.Array:
+        """Target region centre (z = 0.001)."""
+        return data.mocap_pos[self.goal_mocap]
+
+    def terms(self, data: mjx.Data) -> dict[str, jax.Array]:
+        """ManiSkill's PushCube reward terms, dense reward and success for ``data``."""
+        c: PushCubeConfig = self._config
+        cube = data.xpos[self.cube_body]
+        goal = self.goal_pos(data)
+        push_point = cube + jnp.array([-c.cube_half_size - 0.005, 0.0, 0.0])
+        d_reach = jnp.linalg.norm(push_point - self.tcp_pos(data))
+        reach = 1.0 - jnp.tanh(5.0 * d_reach)
+        reached = (d_reach < 0.01).astype(jnp.float32)
+        d_goal = jnp.linalg.norm(cube[:2] - goal[:2])
+        place = 1.0 - jnp.tanh(5.0 * d_goal)
+        z_term = 1.0 - jnp.tanh(5.0 * jnp.abs(cube[2] - c.cube_half_size))
+        success = (d_goal < c.goal_radius) & (cube[2] < c.cube_half_size + 0.005)
+        dense = reach + place * reached + place * z_term * reached
+        return {
+            "reach": reach,
+            "place": place * reached,
+            "z_align": place * z_term * reached,
+            "dense": jnp.where(success, 4.0, dense),
+            "success": success,
+            "fail": jnp.asarray(False),
+            "goal_dist": d_goal,
+        }
+
+    def _extra_obs(self, data: mjx.Data) -> jax.Array:
+        tcp = panda.tcp_pose(data, self.idx)
+        return jnp.concatenate([tcp, self.goal_pos(data), self.cube_pose(data)])
+
+    def progress(self, state) -> jax.Array:
+        """1 - remaining cube-to-target distance / initial distance (0.2 m), in [0, 1]."""
+        c: PushCubeConfig = self._config
+        d = self.terms(state.pipeline_state)["goal_dist"]
+        return jnp.clip(1.0 - d / (0.1 + c.goal_radius), 0.0, 1.0).astype(jnp.float32)
+
+    # -- oracle -----------------------------------------------------------------------------
+    def make_oracle(self) -> Oracle:
+        """Scripted push: go behind the cube, lower the closed gripper, push it to the centre."""
+        c: PushCubeConfig = self._config
+        h = c.cube_half_size
+        # TCP-to-cube-centre distance when the closed pads touch the cube's -x face.
+        contact = h + float(self._mj_model.geom("left_pad").size[0])
+
+        def init(state):
+            return jnp.int32(0)
+
+        def act(phase, state):
+            data = state.pipeline_state
+            cube = data.xpos[self.cube_body]
+            goal = self.goal_pos(data)
+            tcp = self.tcp_pos(data)
+            behind = jnp.array([cube[0] - contact - 0.03, cube[1], PUSH_Z])
+            targets = jnp.stack(
+                [
+                    behind + jnp.array([0.0, 0.0, 0.06]),  # above the start of the push
+                    behind,  # lowered behind the cube
+                    jnp.array([goal[0] - contact + 0.002, goal[1], PUSH_Z]),  # to the centre
+                ]
+            )
+            close = jnp.linalg.norm(targets[phase] - tcp) < jnp.array([0.02, 0.008, 0.0])[phase]
+            phase = jnp.minimum(phase + close.astype(jnp.int32), 2)
+            max_dp = jnp.where(phase == 2, 0.015, 0.05)
+            gain = jnp.where(phase == 0, 2.0, 1.0)  # no overshoot near the table and cube
+            action = move_action(
+                self, data, targets[phase], 0.0, PUSH_GRIPPER, max_dp=max_dp, gain=gain
+            )
+            return action, phase
+
+        return Oracle(init, act)
