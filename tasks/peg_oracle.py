@@ -2,9 +2,9 @@
 
 Pure JAX through the task's own 8-D pd_joint_delta_pos action. A phase counter in the oracle
 state walks through: 0 above the grasp point, 1 descend, 2 close, 3 lift, 4 align the peg with
-the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the hand stays
-top-down and turns by the measured peg-to-hole yaw error, and the TCP moves by the measured error
-of the peg's head, so slip in the hand is corrected every step.
+the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the hand turns by
+the rotation taking the measured peg axis onto the hole axis, and the TCP moves by the measured
+error of the peg's head, so slip in the hand is corrected every step.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ import jax.numpy as jnp
 from brax import math as bm
 
 from rzjax.tasks.base import Oracle
-from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
+from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action, rotvec_to_mat
 
-GRASP_OFFSET = 0.02  # grasp this far from the peg centre toward the tail
-PRE_GRASP_HEIGHT = 0.08
+GRASP_OFFSET = 0.01  # grasp this far from the peg centre toward the tail
+PRE_GRASP_HEIGHT = 0.05
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase
-PHASE_LIMITS = ((30, 0.05), (10, 0.03), (7, 0.02), (8, 0.03), (35, 0.04), (60, 0.012))
+PHASE_LIMITS = ((25, 0.05), (10, 0.04), (7, 0.02), (8, 0.03), (30, 0.05), (60, 0.015))
 
 
 def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
@@ -31,23 +31,6 @@ def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
     y = y / jnp.linalg.norm(y)
     z = jnp.array([0.0, 0.0, -1.0])
     return jnp.stack([jnp.cross(y, z), y, z], axis=1)
-
-
-def _heading(v: jax.Array) -> jax.Array:
-    """Yaw of a vector's horizontal part."""
-    return jnp.arctan2(v[1], v[0])
-
-
-def _wrap(a: jax.Array) -> jax.Array:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
-
-
-def _top_down_heading(heading: jax.Array) -> jax.Array:
-    """TCP frame pointing down whose x axis has the given world heading."""
-    x = jnp.stack([jnp.cos(heading), jnp.sin(heading), 0.0 * heading])
-    z = jnp.array([0.0, 0.0, -1.0])
-    return jnp.stack([x, jnp.cross(z, x), z], axis=1)
 
 
 def oracle(task) -> Oracle:
@@ -73,16 +56,22 @@ def oracle(task) -> Oracle:
         grasp = p["peg_pos"] - GRASP_OFFSET * peg_mat[:, 0]
         grasp_mat = _top_down(peg_mat, tcp_mat)
 
-        # Carrying: the hand stays top-down and turns about world z by the peg-to-hole yaw
-        # error; the TCP moves by the error of a peg point (the head once aligning), so slip in
-        # the hand is corrected every step without servoing the grasp's compliant tilt.
-        yaw_err = _wrap(_heading(x_box) - _heading(peg_mat[:, 0]))
-        carry_mat = _top_down_heading(_heading(tcp_mat[:, 0]) + yaw_err)
+        # Carrying: the hand turns by the rotation that takes the peg's measured axis onto the
+        # hole axis (yaw and the tilt the compliant grasp picks up); the TCP moves by the error
+        # of a peg point (the head once aligning), so slip in the hand is corrected every step.
+        cross = jnp.cross(peg_mat[:, 0], x_box)
+        sin_a = jnp.sqrt(jnp.sum(cross * cross) + 1e-12)
+        axis_err = jnp.arctan2(sin_a, peg_mat[:, 0] @ x_box)
+        carry_mat = rotvec_to_mat(cross / sin_a * axis_err) @ tcp_mat
         head = p["peg_pos"] + length * peg_mat[:, 0]
         lift_pos = tcp_pos.at[2].add(jnp.maximum(hole[2] - p["peg_pos"][2], 0.0))
         pre_head = hole - (length + STANDOFF) * x_box
         align_pos = tcp_pos + (pre_head - head)
-        insert_pos = tcp_pos + (hole + 0.01 * x_box - head)
+        # Advance along the hole axis only while the head is centred on it (within 2 mm);
+        # otherwise correct sideways first, so the head never strikes the box face.
+        e = box_mat.T @ (hole - head)
+        centred = (jnp.linalg.norm(e[1:]) < 0.002) | (e[0] < length - 0.005)  # or already in
+        insert_pos = tcp_pos + box_mat @ e.at[0].multiply(centred.astype(e.dtype))
 
         targets_pos = jnp.stack([grasp + jnp.array([0, 0, PRE_GRASP_HEIGHT]), grasp, grasp,
                                  lift_pos, align_pos, insert_pos])
@@ -100,11 +89,11 @@ def oracle(task) -> Oracle:
         rot_err = jnp.linalg.norm(mat_to_rotvec(targets_mat[phase] @ tcp_mat.T))
         h_pre = box_mat.T @ (head - pre_head)
         done = jnp.stack([
-            (err < 0.02) & (rot_err < 0.15),
+            (err < 0.03) & (rot_err < 0.15),
             err < 0.006,
             t >= 6,
             p["peg_pos"][2] > hole[2] - 0.02,
-            (jnp.linalg.norm(h_pre) < 0.004) & (jnp.abs(yaw_err) < 0.03),
+            (jnp.linalg.norm(h_pre) < 0.005) & (axis_err < 0.03),
             jnp.array(False),
         ])[phase]
         limit = jnp.asarray([lim[0] for lim in PHASE_LIMITS])[phase]
