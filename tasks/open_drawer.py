@@ -213,7 +213,7 @@ class OpenDrawer(MjxTask):
                             0.006), pos=(-WALL - HANDLE_STANDOFF / 2, 0.0, z), rgba=HANDLE_RGBA,
                             density=0.0)
         drawer.add_site(name="handle", pos=(hx, 0.0, 0.0), size=(0.005, 0, 0), group=4)
-        scene.add_camera(spec, "render_camera", (0.45, -1.25, 1.15), (-0.15, 0.05, 0.3), 1.0)
+        scene.add_camera(spec, "render_camera", (-1.1, -0.9, 1.1), (-0.2, 0.05, 0.3), 1.0)
 
         pads = add_capsule_pads(spec)
         for g in spec.geoms:
