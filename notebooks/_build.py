@@ -583,14 +583,14 @@ XML = """
   <option timestep="0.01" gravity="0 0 0"><flag contact="disable"/></option>
   <worldbody>
     <light name="sun" pos="0 -0.3 1.5" dir="0 0.2 -1" castshadow="true"/>
-    <camera name="top" pos="0 -0.55 0.9" xyaxes="1 0 0 0 0.85 0.53" fovy="50"/>
-    <geom name="floor" type="plane" size="0.5 0.5 0.01" rgba="0.75 0.75 0.78 1"/>
-    <geom name="target" type="cylinder" size="0.07 0.002" pos="0.25 0.15 0.002"
+    <camera name="top" pos="0 -0.3 0.65" xyaxes="1 0 0 0 0.906 0.423" fovy="45"/>
+    <geom name="floor" type="plane" size="0.4 0.4 0.01" rgba="0.75 0.75 0.78 1"/>
+    <geom name="target" type="cylinder" size="0.08 0.002" pos="0.15 0.1 0.002"
           rgba="0.1 0.75 0.2 1"/>
-    <body name="ball" pos="0 0 0.04">
+    <body name="ball" pos="0 0 0.05">
       <joint name="x" type="slide" axis="1 0 0" damping="1"/>
       <joint name="y" type="slide" axis="0 1 0" damping="1"/>
-      <geom name="ball" type="sphere" size="0.04" mass="0.2" rgba="0.85 0.1 0.1 1"/>
+      <geom name="ball" type="sphere" size="0.05" mass="0.2" rgba="0.85 0.1 0.1 1"/>
     </body>
   </worldbody>
   <actuator>
@@ -631,7 +631,7 @@ class BallToTarget(Env):
         return jnp.linalg.norm(data.qpos - self._target)
 
     def reset(self, rng):
-        qpos = jax.random.uniform(rng, (2,), minval=-0.3, maxval=0.0)
+        qpos = jax.random.uniform(rng, (2,), minval=-0.2, maxval=0.0)
         data = mjx.forward(self._model, mjx.make_data(self._model).replace(qpos=qpos))
         zero = jnp.zeros(())
         metrics = {"success": zero, "reward/dist": zero}
