@@ -124,9 +124,10 @@ def _terms(head_in_hole, grasped=True, peg_yaw=0.0, length=0.1, hole_r=0.023):
     peg_quat = jnp.array([math.cos(peg_yaw / 2), 0, 0, math.sin(peg_yaw / 2)])
     peg_pos = h - jnp.array([length * math.cos(peg_yaw), length * math.sin(peg_yaw), 0.0])
     tcp = peg_pos - jnp.array([0.06, 0.0, 0.0])
-    return jax.tree.map(float, peg_terms(tcp, peg_pos, peg_quat, jnp.zeros(3),
-                                         jnp.array([1.0, 0, 0, 0]), jnp.asarray(grasped),
-                                         length, jnp.zeros(2), hole_r))
+    terms = peg_terms(tcp, peg_pos, peg_quat, jnp.zeros(3), jnp.array([1.0, 0, 0, 0]),
+                      jnp.asarray(grasped), length, jnp.zeros(2), hole_r)
+    np.testing.assert_allclose(terms.pop("head_in_hole"), h, atol=1e-6)
+    return jax.tree.map(float, terms)
 
 
 def test_success_thresholds():
