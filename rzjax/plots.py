@@ -12,13 +12,24 @@ CURVE_KEYS = ("eval/success_once", "eval/success_at_end", "eval/return")
 DYNAMICS_PREFIXES = ("training/", "episode/")
 
 
-def _plt():
-    import matplotlib
+class _FigureFactory:
+    """pyplot-like ``subplots``/``close`` on bare Figures, so the caller's backend is untouched."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    @staticmethod
+    def subplots(nrows=1, ncols=1, *, figsize=None, squeeze=True):
+        from matplotlib.figure import Figure
 
-    return plt
+        fig = Figure(figsize=figsize)
+        return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
+
+    @staticmethod
+    def close(fig) -> None:
+        del fig
+
+
+def _plt() -> _FigureFactory:
+    # Not pyplot: matplotlib.use("Agg") would switch a notebook's inline backend off.
+    return _FigureFactory()
 
 
 def _series(rows: Sequence[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
