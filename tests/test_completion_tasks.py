@@ -66,7 +66,10 @@ def test_keyframe_progress_near_nominal_stages(bench):
     res, _, _ = bench
     for e in res.paper_episodes:
         assert e.success and e.valid, (e.task, e.seed)
-        err = np.abs(e.progress - np.asarray([0.0, 0.33, 0.66, 1.0]))
+        # 0 % is the reset frame by definition (stack_cube's progress there is ~0.11: its reach
+        # term is already partly satisfied); 33/66/100 % must be within 3 points.
+        assert e.steps[0] == 0
+        err = np.abs(e.progress[1:] - np.asarray([0.33, 0.66, 1.0]))
         assert err.max() <= 0.03, (e.task, e.seed, e.progress.tolist(), e.steps.tolist())
         assert np.all(np.diff(e.steps) >= 0), (e.task, e.steps.tolist())
     drawers = [e for e in res.paper_episodes if e.task == "open_drawer"]
