@@ -35,6 +35,7 @@ import re
 
 import mujoco
 import numpy as np
+
 from rzjax.tasks import cache
 
 __all__ = [

@@ -30,6 +30,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+
 from rzjax.tasks import anymal
 from rzjax.tasks.base import Oracle, State
 

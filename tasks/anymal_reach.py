@@ -54,6 +54,7 @@ import numpy as np
 from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
+
 from rzjax.tasks import anymal, scene
 from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
 

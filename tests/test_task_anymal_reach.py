@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
+
 from rzjax.tasks import anymal, make
 from rzjax.tasks.anymal_reach import REWARD_TERMS, camera_sees, sample_goal
 from rzjax.tasks.base import oracle
