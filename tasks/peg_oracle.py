@@ -19,9 +19,11 @@ from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action, rotvec_to_
 GRASP_OFFSET = 0.01  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.05
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
+SAG_BIAS = 0.001  # aim the head this high: each push makes the held peg droop ~1 mm
+PUSH_STEP = 0.012  # metres of insertion per step
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase
-PHASE_LIMITS = ((25, 0.05), (10, 0.04), (7, 0.02), (8, 0.03), (30, 0.05), (60, 0.015))
+PHASE_LIMITS = ((25, 0.05), (10, 0.04), (6, 0.02), (3, 0.03), (30, 0.05), (60, 0.03))
 
 
 def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
@@ -67,11 +69,18 @@ def oracle(task) -> Oracle:
         lift_pos = tcp_pos.at[2].add(jnp.maximum(hole[2] - p["peg_pos"][2], 0.0))
         pre_head = hole - (length + STANDOFF) * x_box
         align_pos = tcp_pos + (pre_head - head)
-        # Advance along the hole axis only while the head is centred on it (within 2 mm);
-        # otherwise correct sideways first, so the head never strikes the box face.
+        # Advance along the hole axis at full speed while the head is centred on it (within
+        # 1.5 mm, none past 2.5 mm), correcting sideways every step, so the head never strikes
+        # the box face; pushing harder than PUSH_STEP makes the grasp slip or eject the peg.
         e = box_mat.T @ (hole - head)
-        centred = (jnp.linalg.norm(e[1:]) < 0.002) | (e[0] < length - 0.005)  # or already in
-        insert_pos = tcp_pos + box_mat @ e.at[0].multiply(centred.astype(e.dtype))
+        e = e.at[2].add(SAG_BIAS)
+        lat = jnp.linalg.norm(e[1:])
+        centred = jnp.clip((0.0025 - lat) / 0.001, 0.0, 1.0)
+        inside = e[0] < length - 0.01  # the walls guide the head once it is 1 cm in
+        far = e[0] > length + 0.01  # a centimetre or more before the entrance
+        push = jnp.where(inside, 1.25 * PUSH_STEP,
+                         jnp.where(far, 2.0, 1.0) * PUSH_STEP * centred)
+        insert_pos = tcp_pos + box_mat @ e.at[0].set(jnp.minimum(e[0], push))
 
         targets_pos = jnp.stack([grasp + jnp.array([0, 0, PRE_GRASP_HEIGHT]), grasp, grasp,
                                  lift_pos, align_pos, insert_pos])
@@ -91,7 +100,7 @@ def oracle(task) -> Oracle:
         done = jnp.stack([
             (err < 0.03) & (rot_err < 0.15),
             err < 0.006,
-            t >= 6,
+            t >= 5,
             p["peg_pos"][2] > hole[2] - 0.02,
             (jnp.linalg.norm(h_pre) < 0.005) & (axis_err < 0.03),
             jnp.array(False),
