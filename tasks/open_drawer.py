@@ -51,7 +51,8 @@ from brax.envs.base import State
 from mujoco import mjx
 
 from rzjax.tasks import panda, scene
-from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
+from rzjax.tasks.base import MjxTask, TaskConfig
+from rzjax.tasks.panda_task import delta_pos_step, observed_state
 from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, add_capsule_pads, stiffen_panda
 
 CARCASS_RGBA = (0.55, 0.38, 0.24, 1.0)  # walnut
@@ -260,31 +261,11 @@ class OpenDrawer(MjxTask):
         data = data.replace(
             qpos=qpos, ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]))
         data = mjx.forward(self._mjx_model, data)
-        obs, terms = self._observe(data)
-        metrics = {f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS}
-        metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
-                       nan=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
-                       bad_action=jnp.float32(0.0))
-        state = State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics,
-                      {"dense": terms["dense"], "normalized": terms["dense"] / 5.0})
-        return nan_guard(state)
+        return observed_state(self, data, REWARD_TERMS, 5.0)
 
     def step(self, state: State, action: jax.Array) -> State:
         """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
-        action, bad = panda.sanitize_action(action, self.action_size)
-        data = state.pipeline_state
-        ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(self.idx.qpos)], action)
-        data = self.physics_step(data, ctrl)
-        obs, terms = self._observe(data)
-        metrics = dict(state.metrics)
-        metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS})
-        success = terms["success"].astype(jnp.float32)
-        metrics.update(success=success, fail=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
-                       bad_action=bad.astype(jnp.float32))
-        info = dict(state.info, dense=terms["dense"], normalized=terms["dense"] / 5.0)
-        state = state.replace(pipeline_state=data, obs=obs, reward=terms["dense"] / 5.0,
-                              done=success, metrics=metrics, info=info)
-        return nan_guard(state)
+        return delta_pos_step(self, state, action, REWARD_TERMS, 5.0)
 
     def make_oracle(self):
         """The scripted solver (``rzjax.tasks.drawer_oracle``)."""

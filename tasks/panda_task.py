@@ -147,3 +147,34 @@ class PandaTask(MjxTask):
             data = data.replace(qvel=jnp.asarray(qvel, jnp.float32))
         data = mjx.forward(self._mjx_model, data)
         return self.terms(data)
+
+
+def observed_state(task, data: mjx.Data, reward_terms, max_dense: float, prev: State | None = None,
+                   bad_action=False) -> State:
+    """State of a Panda task whose ``task._observe(data)`` returns ``(obs, terms)``.
+
+    ``prev`` is None at reset (zero reward, not done) and the previous state in ``step``
+    (reward = dense / max_dense, done on success; metrics and info carried over).
+    """
+    obs, terms = task._observe(data)
+    dense = terms["dense"]
+    metrics = {} if prev is None else dict(prev.metrics)
+    metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in reward_terms})
+    metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
+                   dense=jnp.nan_to_num(dense), bad_action=jnp.asarray(bad_action, jnp.float32))
+    info = {} if prev is None else dict(prev.info)
+    info.update(dense=dense, normalized=dense / max_dense)
+    if prev is None:
+        metrics["nan"] = jnp.float32(0.0)
+        return nan_guard(State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics, info))
+    return nan_guard(prev.replace(pipeline_state=data, obs=obs, reward=dense / max_dense,
+                                  done=metrics["success"], metrics=metrics, info=info))
+
+
+def delta_pos_step(task, state: State, action: jax.Array, reward_terms, max_dense: float) -> State:
+    """One pd_joint_delta_pos control step of 0.05 s for a task built on ``observed_state``."""
+    action, bad = panda.sanitize_action(action, task.action_size)
+    data = state.pipeline_state
+    ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(task.idx.qpos)], action)
+    data = task.physics_step(data, ctrl)
+    return observed_state(task, data, reward_terms, max_dense, state, bad)

@@ -52,7 +52,8 @@ from brax.envs.base import State
 from mujoco import mjx
 
 from rzjax.tasks import panda, scene
-from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
+from rzjax.tasks.base import MjxTask, TaskConfig
+from rzjax.tasks.panda_task import delta_pos_step, observed_state
 
 HEAD_RGBA = (0.843, 0.173, 0.094, 1.0)  # #EC7357 linearised as ManiSkill's hex2rgba does.
 TAIL_RGBA = (0.851, 0.924, 0.949, 1.0)  # #EDF6F9
@@ -281,31 +282,11 @@ class PegInsertion(MjxTask):
             mocap_quat=data.mocap_quat.at[self.box_mocap].set(init["box_quat"]),
         )
         data = mjx.forward(self._mjx_model, data)
-        obs, terms = self._observe(data)
-        metrics = {f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS}
-        metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
-                       nan=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
-                       bad_action=jnp.float32(0.0))
-        state = State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics,
-                      {"dense": terms["dense"], "normalized": terms["dense"] / 10.0})
-        return nan_guard(state)
+        return observed_state(self, data, REWARD_TERMS, 10.0)
 
     def step(self, state: State, action: jax.Array) -> State:
         """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
-        action, bad = panda.sanitize_action(action, self.action_size)
-        data = state.pipeline_state
-        ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(self.idx.qpos)], action)
-        data = self.physics_step(data, ctrl)
-        obs, terms = self._observe(data)
-        metrics = dict(state.metrics)
-        metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in REWARD_TERMS})
-        success = terms["success"].astype(jnp.float32)
-        metrics.update(success=success, fail=jnp.float32(0.0), dense=jnp.nan_to_num(terms["dense"]),
-                       bad_action=bad.astype(jnp.float32))
-        info = dict(state.info, dense=terms["dense"], normalized=terms["dense"] / 10.0)
-        state = state.replace(pipeline_state=data, obs=obs, reward=terms["dense"] / 10.0,
-                              done=success, metrics=metrics, info=info)
-        return nan_guard(state)
+        return delta_pos_step(self, state, action, REWARD_TERMS, 10.0)
 
     def make_oracle(self):
         """The scripted solver (``rzjax.tasks.peg_oracle``)."""
