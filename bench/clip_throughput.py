@@ -319,6 +319,7 @@ def main():
     dtypes = [d.strip() for d in args.dtypes.split(",")]
     bench = Bench(args, device)
     print(f"device {device}; jax {jax.__version__}; python {platform.python_version()}; "
+          f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
           "ALL WEIGHTS RANDOM (same FLOPs as the real checkpoints)")
     for d, jd in (("bf16", jnp.bfloat16), ("fp32", jnp.float32)):
         if d in dtypes:
@@ -368,7 +369,8 @@ def _write(args, bench, models):
         gflop_per_image=gflop,
         goal=f"ViT-B-32 bf16 batch 2048 >= {GOAL_IMG_S} img/s on H100",
         ratios=_ratios(rows), torch=torch_version, torch_device=torch_device,
-        jax_device=bench.device, argv=sys.argv[1:], rows=rows)
+        jax_device=bench.device, argv=sys.argv[1:], xla_flags=os.environ.get("XLA_FLAGS", ""),
+        rows=rows)
     with open(jpath, "w") as f:
         json.dump(summary, f, indent=2)
     with open(cpath, "w", newline="") as f:

@@ -10,6 +10,12 @@ error and skipped.
     python bench/env_throughput.py                          # GPU: 1024 / 4096 / 8192 envs
     python bench/env_throughput.py --tasks push_cube --envs 4096
     python bench/env_throughput.py --quick                  # CPU smoke test (tiny sizes)
+    python bench/env_throughput.py --tasks push_cube --envs 4096 \
+        --variants "base;ls_iterations=4;sim_dt=0.0125"     # solver-setting variants (ratios)
+
+``--variants`` takes ``;``-separated override sets (``k=v,k=v``, passed to ``rzjax.tasks.make``;
+``base`` = the task's defaults); each variant row also reports its ratio to ``base``. XLA flags
+(e.g. ``XLA_FLAGS=--xla_gpu_triton_gemm_any=true``) are recorded in every row.
 
 Writes results/env_throughput/{results.csv,results.json} and prints a table.
 Goal (issue 4): >= 300k env-steps/s for push_cube at 4096 envs on one H100.
@@ -27,8 +33,8 @@ import time
 import traceback
 
 GOAL = {"push_cube": (4096, 300_000)}
-FIELDS = ["task", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
-          "cpu_env_steps_per_s", "ratio", "substeps", "device", "note"]
+FIELDS = ["task", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
+          "cpu_env_steps_per_s", "ratio", "substeps", "vs_base", "xla_flags", "device", "note"]
 
 
 def _parse():
@@ -40,8 +46,33 @@ def _parse():
     ap.add_argument("--steps", type=int, default=100, help="control steps per timed scan")
     ap.add_argument("--repeats", type=int, default=3, help="timed scans per row (best kept)")
     ap.add_argument("--cpu-steps", type=int, default=400, help="control steps of the CPU baseline")
+    ap.add_argument("--variants", default="base",
+                    help="';'-separated override sets 'k=v,k=v' ('base' = task defaults)")
+    ap.add_argument("--skip-cpu", action="store_true", help="skip the MuJoCo CPU baseline")
     ap.add_argument("--out", default="results/env_throughput")
     return ap.parse_args()
+
+
+def parse_variants(text: str) -> list[tuple[str, dict]]:
+    """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
+    import ast
+
+    out = []
+    for item in (v.strip() for v in text.split(";")):
+        if not item:
+            continue
+        overrides = {}
+        if item != "base":
+            for kv in item.split(","):
+                if "=" not in kv:
+                    raise ValueError(f"variant {item!r}: expected k=v pairs, got {kv!r}")
+                k, v = (x.strip() for x in kv.split("=", 1))
+                try:
+                    overrides[k] = ast.literal_eval(v)
+                except (ValueError, SyntaxError):
+                    overrides[k] = v  # bare strings such as cone=pyramidal
+        out.append((item, overrides))
+    return out
 
 
 def cpu_baseline(env, steps: int, seed: int = 0) -> float:
@@ -139,30 +170,42 @@ def main() -> int:
         args.envs, args.steps, args.repeats, args.cpu_steps = "4,16", 5, 1, 40
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     envs = [int(x) for x in args.envs.split(",")]
+    variants = parse_variants(args.variants)
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
+    flags = os.environ.get("XLA_FLAGS", "")
     rows, skipped = [], {}
     for name in names:
-        try:
-            env = tasks.make(name)
-        except Exception as exc:  # a task another helper has not finished: note and go on
-            skipped[name] = f"{type(exc).__name__}: {exc}"
-            print(f"[skip] {name}: {skipped[name]}", file=sys.stderr)
-            continue
-        cpu = cpu_baseline(env, args.cpu_steps)
-        for n in envs:
-            row = {"task": name, "num_envs": n, "steps": args.steps, "cpu_env_steps_per_s": cpu,
-                   "substeps": env.config.n_substeps, "device": device, "note": ""}
+        base_sps = {}
+        for label, overrides in variants:
+            key = name if label == "base" else f"{name}[{label}]"
             try:
-                sps, comp, run_s = mjx_row(env, n, args.steps, args.repeats)
-                row.update(env_steps_per_s=sps, compile_s=comp, run_s=run_s, ratio=sps / cpu)
-                goal = GOAL.get(name)
-                if goal and goal[0] == n:
-                    row["note"] = f"goal {goal[1]:,}/s: {'met' if sps >= goal[1] else 'NOT met'}"
-            except Exception as exc:  # e.g. out of memory at 8192 envs: keep the other rows
-                traceback.print_exc()
-                row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
-            rows.append(row)
-            print(_fmt(row), flush=True)
+                env = tasks.make(name, **overrides)
+            except Exception as exc:  # unknown override for this task, or a broken build
+                skipped[key] = f"{type(exc).__name__}: {exc}"
+                print(f"[skip] {key}: {skipped[key]}", file=sys.stderr)
+                continue
+            cpu = float("nan") if args.skip_cpu else cpu_baseline(env, args.cpu_steps)
+            for n in envs:
+                row = {"task": name, "variant": label, "num_envs": n, "steps": args.steps,
+                       "cpu_env_steps_per_s": cpu, "substeps": env.config.n_substeps,
+                       "xla_flags": flags, "device": device, "note": ""}
+                try:
+                    sps, comp, run_s = mjx_row(env, n, args.steps, args.repeats)
+                    row.update(env_steps_per_s=sps, compile_s=comp, run_s=run_s,
+                               ratio=sps / cpu)
+                    if label == "base":
+                        base_sps[n] = sps
+                    if n in base_sps:
+                        row["vs_base"] = sps / base_sps[n]
+                    goal = GOAL.get(name)
+                    if goal and goal[0] == n:
+                        row["note"] = (f"goal {goal[1]:,}/s: "
+                                       f"{'met' if sps >= goal[1] else 'NOT met'}")
+                except Exception as exc:  # e.g. out of memory at 8192 envs: keep the rest
+                    traceback.print_exc()
+                    row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
+                rows.append(row)
+                print(_fmt(row), flush=True)
     _write(args.out, rows, skipped, device)
     print(_table(rows, skipped))
     return 0
@@ -170,15 +213,18 @@ def main() -> int:
 
 def _fmt(r: dict) -> str:
     sps = r.get("env_steps_per_s")
+    name = r["task"] if r.get("variant", "base") == "base" else f"{r['task']}[{r['variant']}]"
     if sps is None:
-        return f"{r['task']:<14} {r['num_envs']:>6}  failed: {r['note']}"
-    return (f"{r['task']:<14} {r['num_envs']:>6} {sps:>14,.0f} {r['compile_s']:>9.1f} "
-            f"{r['cpu_env_steps_per_s']:>12,.0f} {r['ratio']:>8.1f}x  {r['note']}")
+        return f"{name:<40} {r['num_envs']:>6}  failed: {r['note']}"
+    vs = r.get("vs_base")
+    vs = f"{vs:>7.2f}x" if vs is not None else f"{'-':>8}"
+    return (f"{name:<40} {r['num_envs']:>6} {sps:>14,.0f} {r['compile_s']:>9.1f} "
+            f"{r['cpu_env_steps_per_s']:>12,.0f} {r['ratio']:>8.1f}x {vs}  {r['note']}")
 
 
 def _table(rows, skipped) -> str:
-    head = (f"{'task':<14} {'envs':>6} {'env-steps/s':>14} {'compile s':>9} "
-            f"{'cpu 1-core/s':>12} {'ratio':>9}")
+    head = (f"{'task[variant]':<40} {'envs':>6} {'env-steps/s':>14} {'compile s':>9} "
+            f"{'cpu 1-core/s':>12} {'vs cpu':>9} {'vs base':>8}")
     lines = [head, "-" * len(head)] + [_fmt(r) for r in rows]
     lines += [f"skipped {k}: {v}" for k, v in skipped.items()]
     return "\n".join(lines)
@@ -193,7 +239,7 @@ def _write(out: str, rows, skipped, device: str) -> None:
             w.writerow({k: r.get(k, "") for k in FIELDS})
     meta = {"device": device, "host": platform.node(), "python": sys.version.split()[0],
             "baseline": "MuJoCo C mj_step, one CPU core, same model and controller",
-            "skipped": skipped, "rows": rows}
+            "xla_flags": os.environ.get("XLA_FLAGS", ""), "skipped": skipped, "rows": rows}
     with open(os.path.join(out, "results.json"), "w") as f:
         json.dump(meta, f, indent=1, default=float)
 
