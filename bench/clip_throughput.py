@@ -23,6 +23,8 @@ import sys
 import time
 import traceback
 
+from bench_timing import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
+
 GOAL_IMG_S = 55_000  # ViT-B/32 bf16 batch 2048 on one H100
 FIELDS = ["impl", "variant", "model", "dtype", "batch", "img_per_s", "ms_per_batch", "tflops",
           "roofline_frac", "compile_s", "min_cos_vs_fp32", "weights", "device", "note"]
@@ -46,32 +48,6 @@ def _parse():
     ap.add_argument("--merge", action="store_true",
                     help="keep rows of other models already in --out (for split runs)")
     return ap.parse_args()
-
-
-def _time_calls(fn, min_time: float, sync):
-    """(seconds per call, calls): warm up, then time enough calls to fill `min_time`."""
-    sync(fn())
-    sync(fn())
-    t = time.perf_counter()
-    sync(fn())
-    one = max(time.perf_counter() - t, 1e-6)
-    n = int(min(max(min_time / one, 3), 500))
-    t = time.perf_counter()
-    out = None
-    for _ in range(n):
-        out = fn()
-    sync(out)
-    return (time.perf_counter() - t) / n, n
-
-
-def roofline(jax, jnp, n: int, dtype, min_time: float) -> float:
-    """Measured TFLOP/s of one big square matmul in `dtype` (fp32 at highest precision)."""
-    prec = jax.lax.Precision.HIGHEST if dtype == jnp.float32 else None
-    a = jax.random.normal(jax.random.PRNGKey(0), (n, n), dtype)
-    b = jax.random.normal(jax.random.PRNGKey(1), (n, n), dtype)
-    f = jax.jit(lambda x, y: jnp.dot(x, y, precision=prec))
-    sec, _ = _time_calls(lambda: f(a, b), min_time, lambda x: x.block_until_ready())
-    return 2 * n**3 / sec / 1e12
 
 
 class Bench:
@@ -104,7 +80,7 @@ class Bench:
             if check is not None:
                 row["min_cos_vs_fp32"] = round(float(check(out)), 6)
             del out
-            sec, n = _time_calls(fn, self.args.min_time, sync)
+            sec, n = time_calls(fn, self.args.min_time, sync)
             row["img_per_s"] = round(batch / sec, 1)
             row["ms_per_batch"] = round(sec * 1e3, 3)
             tflops = batch * flops_per_img / sec / 1e12
