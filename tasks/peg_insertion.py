@@ -28,7 +28,7 @@ Deviations from ManiSkill (documented for the README):
   and arm pass through the peg and box (ManiSkill's arm meshes rarely touch them). Pair
   friction is the average of both materials (PhysX's combine rule): pads-peg 1.15, peg-box and
   peg-table 0.3.
-* **Physics step** 0.005 s (10 substeps per 0.05 s control step, implicitfast, 4 Newton
+* **Physics step** 0.005 s (10 substeps per 0.05 s control step, implicitfast, 8 Newton
   iterations) instead of PhysX's 0.01 s; the peg is a box-box contact with 3 mm clearance.
   Pair contacts use solref 0.01 / solimp 0.99-0.995 and every Panda joint gets armature 0.5
   (``stiffen_panda``): with MuJoCo's defaults the fingers' PD push sank through the peg.
@@ -80,7 +80,9 @@ class PegInsertionConfig(TaskConfig):
 
     episode_length: int = 100
     sim_dt: float = 0.005
-    solver_iterations: int = 4
+    # 8 Newton iterations (MJX ALOHA scenes use 8-10): with 4 the squeezed peg's contacts
+    # do not converge and the peg is launched out of the grasp on about a third of seeds.
+    solver_iterations: int = 8
     peg_half_length: float = 0.105  # L; ManiSkill draws U(0.085, 0.125) per env
     peg_half_width: float = 0.02  # r; ManiSkill draws U(0.015, 0.025) per env
     hole_offset: tuple[float, float] = (0.0, 0.0)  # (c_y, c_z) in the box frame

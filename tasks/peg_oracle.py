@@ -14,16 +14,18 @@ import jax.numpy as jnp
 from brax import math as bm
 
 from rzjax.tasks.base import Oracle
-from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action, rotvec_to_mat
+from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
 GRASP_OFFSET = 0.01  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.05
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
-SAG_BIAS = 0.001  # aim the head this high: each push makes the held peg droop ~1 mm
 PUSH_STEP = 0.012  # metres of insertion per step
+LIFT_CLEAR = 0.025  # lift the peg this high before turning it: a twist on the table ejects it
+KI = 0.4  # integral gain on the head's lateral error: the P servo alone settles ~2 mm off
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase
-PHASE_LIMITS = ((25, 0.05), (10, 0.04), (6, 0.02), (3, 0.03), (30, 0.05), (60, 0.03))
+PHASE_LIMITS = ((25, 0.05), (10, 0.04), (4, 0.02), (5, 0.03), (40, 0.05), (60, 0.03))
+MAX_DR = 0.5  # commanded turn per step: asks several joints to share the yaw (each lags its PD)
 
 
 def _top_down(peg_mat: jax.Array, cur_mat: jax.Array) -> jax.Array:
@@ -42,7 +44,7 @@ def oracle(task) -> Oracle:
     hole_off = jnp.concatenate([jnp.zeros(1), jnp.asarray(cfg.hole_offset, jnp.float32)])
 
     def init(state):
-        return {"phase": jnp.int32(0), "t": jnp.int32(0)}
+        return {"phase": jnp.int32(0), "t": jnp.int32(0), "i": jnp.zeros(2)}
 
     def act(ostate, state):
         data = state.pipeline_state
@@ -57,58 +59,67 @@ def oracle(task) -> Oracle:
 
         grasp = p["peg_pos"] - GRASP_OFFSET * peg_mat[:, 0]
         grasp_mat = _top_down(peg_mat, tcp_mat)
+        grasp_rot = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
+        # Descend while still turning (the open fingers clear the peg by 2 cm a side): the
+        # hover height shrinks with the remaining turn instead of waiting for it to finish.
+        hover = grasp.at[2].add(jnp.clip(0.1 * grasp_rot, 0.015, PRE_GRASP_HEIGHT))
 
-        # Carrying: the hand turns by the rotation that takes the peg's measured axis onto the
-        # hole axis (yaw and the tilt the compliant grasp picks up); the TCP moves by the error
-        # of a peg point (the head once aligning), so slip in the hand is corrected every step.
-        cross = jnp.cross(peg_mat[:, 0], x_box)
-        sin_a = jnp.sqrt(jnp.sum(cross * cross) + 1e-12)
-        axis_err = jnp.arctan2(sin_a, peg_mat[:, 0] @ x_box)
-        carry_mat = rotvec_to_mat(cross / sin_a * axis_err) @ tcp_mat
+        # Carrying: the hand turns by the rotation that takes the peg's measured frame onto the
+        # hole's (yaw, the tilt the compliant grasp picks up, and roll: a square peg rolled by
+        # more than ~6 degrees has corners wider than the 3 mm clearance), so slip in the hand
+        # is corrected every step. Of the four rolls that fit the square, take the nearest.
+        rolls = jnp.stack([box_mat[:, 2], box_mat[:, 1], -box_mat[:, 2], -box_mat[:, 1]])
+        z_goal = rolls[jnp.argmax(rolls @ peg_mat[:, 2])]
+        goal_mat = jnp.stack([x_box, jnp.cross(z_goal, x_box), z_goal], axis=1)
+        carry_rot = goal_mat @ peg_mat.T
+        axis_err = jnp.linalg.norm(mat_to_rotvec(carry_rot))
+        carry_mat = carry_rot @ tcp_mat
         head = p["peg_pos"] + length * peg_mat[:, 0]
-        lift_pos = tcp_pos.at[2].add(jnp.maximum(hole[2] - p["peg_pos"][2], 0.0))
+        # Straight up, hand orientation held, until the peg's ends clear the table.
+        lift_pos = tcp_pos.at[2].add(LIFT_CLEAR + 0.01)
         pre_head = hole - (length + STANDOFF) * x_box
         align_pos = tcp_pos + (pre_head - head)
-        # Advance along the hole axis at full speed while the head is centred on it (within
-        # 1.5 mm, none past 2.5 mm), correcting sideways every step, so the head never strikes
-        # the box face; pushing harder than PUSH_STEP makes the grasp slip or eject the peg.
+        # Insert: advance along the hole axis while the head is centred on it, correcting
+        # sideways every step with P + I on the head's error (the load on the arm's P-drives
+        # leaves a steady offset of 1-3 mm that P alone never removes, and the hole leaves 3 mm).
         e = box_mat.T @ (hole - head)
-        e = e.at[2].add(SAG_BIAS)
         lat = jnp.linalg.norm(e[1:])
-        centred = jnp.clip((0.0025 - lat) / 0.001, 0.0, 1.0)
+        integ = jnp.where(phase >= 4, jnp.clip(ostate["i"] + e[1:], -0.01, 0.01), 0.0)
+        centred = jnp.clip((0.003 - lat) / 0.0015, 0.0, 1.0)
         inside = e[0] < length - 0.01  # the walls guide the head once it is 1 cm in
         far = e[0] > length + 0.01  # a centimetre or more before the entrance
         push = jnp.where(inside, 1.25 * PUSH_STEP,
                          jnp.where(far, 2.0, 1.0) * PUSH_STEP * centred)
-        insert_pos = tcp_pos + box_mat @ e.at[0].set(jnp.minimum(e[0], push))
+        corr = jnp.concatenate([jnp.minimum(e[0], push)[None], e[1:] + KI * integ])
+        insert_pos = tcp_pos + box_mat @ corr
+        align_pos = align_pos + box_mat @ jnp.concatenate([jnp.zeros(1), KI * integ])
 
-        targets_pos = jnp.stack([grasp + jnp.array([0, 0, PRE_GRASP_HEIGHT]), grasp, grasp,
-                                 lift_pos, align_pos, insert_pos])
-        targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, carry_mat, carry_mat,
+        targets_pos = jnp.stack([hover, grasp, grasp, lift_pos, align_pos, insert_pos])
+        targets_mat = jnp.stack([grasp_mat, grasp_mat, grasp_mat, tcp_mat, carry_mat,
                                  carry_mat])
-        # Close over four steps: slamming the pads at full PD speed can eject the peg in MJX.
-        ramp = jnp.maximum(1.0 - 0.5 * t, GRIP_CLOSED)
+        # Close over three steps: slamming the pads at full PD speed can eject the peg in MJX.
+        ramp = jnp.maximum(1.0 - 0.65 * t, GRIP_CLOSED)
         grip = jnp.where(phase > 2, GRIP_CLOSED, jnp.where(phase == 2, ramp, 1.0))
         max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
         action = pose_step_action(task.mjx_model, data, task.idx, targets_pos[phase],
-                                  targets_mat[phase], grip, max_dp=max_dp, max_dr=0.3)
+                                  targets_mat[phase], grip, max_dp=max_dp, max_dr=MAX_DR)
 
         # Phase transitions from measured errors, with per-phase time limits.
         err = jnp.linalg.norm(targets_pos[phase] - tcp_pos)
-        rot_err = jnp.linalg.norm(mat_to_rotvec(targets_mat[phase] @ tcp_mat.T))
         h_pre = box_mat.T @ (head - pre_head)
         done = jnp.stack([
-            (err < 0.03) & (rot_err < 0.15),
-            err < 0.006,
-            t >= 5,
-            p["peg_pos"][2] > hole[2] - 0.02,
+            (err < 0.02) & (grasp_rot < 0.3),
+            (err < 0.006) & (grasp_rot < 0.1),
+            t >= 3,
+            p["peg_pos"][2] > cfg.peg_half_width + LIFT_CLEAR,
             (jnp.linalg.norm(h_pre) < 0.005) & (axis_err < 0.03),
             jnp.array(False),
         ])[phase]
         limit = jnp.asarray([lim[0] for lim in PHASE_LIMITS])[phase]
         advance = (done | (t >= limit)) & (phase < 5)
         new = {"phase": jnp.where(advance, phase + 1, phase),
-               "t": jnp.where(advance, 0, t + 1).astype(jnp.int32)}
+               "t": jnp.where(advance, 0, t + 1).astype(jnp.int32),
+               "i": integ}
         return action, new
 
     return Oracle(init, act)
