@@ -24,7 +24,7 @@ import os
 import sys
 from unittest import mock
 
-from bench_timing import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
+from benchutil import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
 
 ABLATIONS = {  # name -> parts left out
     "full": (),

@@ -23,7 +23,7 @@ import sys
 import time
 import traceback
 
-from bench_timing import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
+from benchutil import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
 
 GOAL_IMG_S = 55_000  # ViT-B/32 bf16 batch 2048 on one H100
 FIELDS = ["impl", "variant", "model", "dtype", "batch", "img_per_s", "ms_per_batch", "tflops",

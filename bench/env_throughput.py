@@ -32,6 +32,8 @@ import sys
 import time
 import traceback
 
+from benchutil import parse_variants  # noqa: E402  (bench/ is on sys.path)
+
 GOAL = {"push_cube": (4096, 300_000)}
 FIELDS = ["task", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
           "cpu_env_steps_per_s", "ratio", "substeps", "vs_base", "xla_flags", "device", "note"]
@@ -51,28 +53,6 @@ def _parse():
     ap.add_argument("--skip-cpu", action="store_true", help="skip the MuJoCo CPU baseline")
     ap.add_argument("--out", default="results/env_throughput")
     return ap.parse_args()
-
-
-def parse_variants(text: str) -> list[tuple[str, dict]]:
-    """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
-    import ast
-
-    out = []
-    for item in (v.strip() for v in text.split(";")):
-        if not item:
-            continue
-        overrides = {}
-        if item != "base":
-            for kv in item.split(","):
-                if "=" not in kv:
-                    raise ValueError(f"variant {item!r}: expected k=v pairs, got {kv!r}")
-                k, v = (x.strip() for x in kv.split("=", 1))
-                try:
-                    overrides[k] = ast.literal_eval(v)
-                except (ValueError, SyntaxError):
-                    overrides[k] = v  # bare strings such as cone=pyramidal
-        out.append((item, overrides))
-    return out
 
 
 def cpu_baseline(env, steps: int, seed: int = 0) -> float:

@@ -22,6 +22,8 @@ import sys
 import time
 import traceback
 
+from benchutil import parse_variants  # noqa: E402  (bench/ is on sys.path)
+
 REQUIRED = 0.9
 FIELDS = ["task", "seeds", "oracle_success", "random_success", "mean_first_success_step",
           "episode_length", "nan_episodes", "compile_s", "run_s", "passed", "device", "note"]
@@ -34,6 +36,8 @@ def _parse():
     ap.add_argument("--tasks", default="", help="comma list (default: all registered tasks)")
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--set", default="", metavar="K=V,...",
+                    help="task config overrides for every task, e.g. ls_iterations=4")
     ap.add_argument("--out", default="results/oracle_success")
     return ap.parse_args()
 
@@ -97,18 +101,20 @@ def main() -> int:
         args.seeds = 8
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    overrides = parse_variants(args.set)[0][1] if args.set else {}
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     rows = []
     for name in names:
-        row = {"task": name, "seeds": len(seeds), "device": device, "note": ""}
+        row = {"task": name, "seeds": len(seeds), "device": device,
+               "note": f"overrides {overrides}" if overrides else ""}
         try:
-            env = tasks.make(name)
+            env = tasks.make(name, **overrides)
             row["episode_length"] = env.episode_length
             res = evaluate(env, seeds)
             row.update(res)
             row["passed"] = res["oracle_success"] >= REQUIRED
             if res["failed_seeds"]:
-                row["note"] = f"failed seeds {res['failed_seeds'][:20]}"
+                row["note"] += f" failed seeds {res['failed_seeds'][:20]}"
         except Exception as exc:  # a task without an oracle yet: note it and go on
             traceback.print_exc()
             row.update(passed=False, note=f"{type(exc).__name__}: {str(exc)[:200]}")

@@ -1,4 +1,4 @@
-"""Timing helpers shared by the benchmark scripts (run as ``python bench/<script>.py``)."""
+"""Helpers shared by the benchmark scripts (run as ``python bench/<script>.py``)."""
 
 from __future__ import annotations
 
@@ -29,3 +29,25 @@ def roofline(jax, jnp, n: int, dtype, min_time: float) -> float:
     f = jax.jit(lambda x, y: jnp.dot(x, y, precision=prec))
     sec, _ = time_calls(lambda: f(a, b), min_time, lambda x: x.block_until_ready())
     return 2 * n**3 / sec / 1e12
+
+
+def parse_variants(text: str) -> list[tuple[str, dict]]:
+    """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
+    import ast
+
+    out = []
+    for item in (v.strip() for v in text.split(";")):
+        if not item:
+            continue
+        overrides = {}
+        if item != "base":
+            for kv in item.split(","):
+                if "=" not in kv:
+                    raise ValueError(f"variant {item!r}: expected k=v pairs, got {kv!r}")
+                k, v = (x.strip() for x in kv.split("=", 1))
+                try:
+                    overrides[k] = ast.literal_eval(v)
+                except (ValueError, SyntaxError):
+                    overrides[k] = v  # bare strings such as cone=pyramidal
+        out.append((item, overrides))
+    return out
