@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-ATTENTION_IMPLS = ("auto", "xla", "cudnn")
+ATTENTION_IMPLS = ("auto", "xla", "cudnn", "pallas")
 
 
 def precision_for(dtype) -> lax.Precision:
@@ -64,7 +64,8 @@ def _attention_xla(q, k, v, causal: bool, dtype):
 
 def resolve_attention(impl: str, dtype) -> str:
     """'auto' -> cuDNN flash attention on GPU for bf16/fp16 (reads [B, T, H, Dh] in place,
-    never materialises the scores), else the XLA einsum/softmax path."""
+    never materialises the scores), else the XLA einsum/softmax path. 'pallas' (the fused
+    kernel of pallas_attention) is opt-in only until it is measured."""
     if impl not in ATTENTION_IMPLS:
         raise ValueError(f"unknown attention impl {impl!r}; valid: {ATTENTION_IMPLS}")
     if impl != "auto":
@@ -77,6 +78,17 @@ def attention(x, blk, heads: int, causal: bool, dtype, impl: str):
     """Multi-head self-attention with one fused QKV projection (q, k, v order as OpenAI)."""
     b, t, w = x.shape
     chosen = resolve_attention(impl, dtype)
+    if chosen == "pallas":
+        # One bias-free gemm; the kernel adds the bias on load, so the 3W-wide output is read
+        # once. Off GPU the kernel runs in Pallas interpret mode (slow, exact) so CPU tests
+        # exercise the same code.
+        # Lazy import: a Pallas/Triton API change must not break the xla and cudnn paths.
+        from rzjax.clip.pallas_attention import fused_attention
+
+        qkv = dense(x, blk["qkv_w"], None, dtype)
+        o = fused_attention(qkv, blk["qkv_b"].astype(qkv.dtype), heads, causal=causal,
+                            interpret=jax.default_backend() != "gpu")
+        return dense(o, blk["out_w"], blk["out_b"], dtype)
     if chosen == "cudnn":
         # Three matmuls on slices of the fused weight give dense [B, T, H, Dh] outputs that cuDNN
         # reads in place; slicing one fused [B, T, 3, H, Dh] output would force three copies.
