@@ -45,6 +45,7 @@ def _parse():
     ap.add_argument("--model", default="ViT-B-32")
     ap.add_argument("--batch", type=int, default=2048)
     ap.add_argument("--min-time", type=float, default=1.5)
+    ap.add_argument("--attention", default="auto", help="auto | xla | cudnn | pallas")
     ap.add_argument("--out", default="results/clip_breakdown")
     return ap.parse_args()
 
@@ -64,6 +65,13 @@ def ablated(parts):
         patches.append(mock.patch.object(layers, "_attention_xla", lambda q, k, v, c, d: v))
         patches.append(mock.patch.object(layers.jax.nn, "dot_product_attention",
                                          lambda q, k, v, **kw: v))
+        from rzjax.clip import pallas_attention  # layers imports fused_attention at call time
+
+        def v_only(qkv, bias, heads, **kw):
+            w = qkv.shape[-1] // 3
+            return qkv[..., 2 * w:] + bias[2 * w:]
+
+        patches.append(mock.patch.object(pallas_attention, "fused_attention", v_only))
     if "bias" in parts:
         real = layers.dense
         patches.append(mock.patch.object(layers, "dense", lambda x, w, b, d: real(x, w, None, d)))
@@ -92,11 +100,13 @@ def main() -> int:
     flops = clip.image_flops(cfg) * batch
     roof = roofline(jax, jnp, 1024 if args.quick else 8192, jnp.bfloat16, args.min_time)
     print(f"device {device}; XLA_FLAGS={flags!r}; {cfg.name} bf16 batch {batch}; "
+          f"attention={args.attention}; "
           f"bf16 matmul roofline {roof:.0f} TFLOP/s; RANDOM weights")
     rows, full_ms = [], None
     for name, parts in ABLATIONS.items():
         with ablated(parts):  # the patches only need to hold while tracing
-            fn = jax.jit(lambda p, x: clip.encode_image(p, x, cfg, jnp.bfloat16)).lower(
+            fn = jax.jit(lambda p, x: clip.encode_image(
+                p, x, cfg, jnp.bfloat16, attention=args.attention)).lower(
                 params, px).compile()
         sec, _ = time_calls(lambda fn=fn: fn(params, px), args.min_time,
                             lambda y: y.block_until_ready())

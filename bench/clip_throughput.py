@@ -40,7 +40,8 @@ def _parse():
     ap.add_argument("--no-torch", action="store_true", help="skip transformers + PyTorch rows")
     ap.add_argument("--no-compile", action="store_true", help="skip torch.compile rows")
     ap.add_argument("--no-variants", action="store_true",
-                    help="skip the rzjax implementation variants (unrolled, cuDNN attention)")
+                    help="skip the rzjax implementation variants (unrolled, cuDNN and "
+                         "Pallas attention)")
     ap.add_argument("--min-time", type=float, default=1.0, help="seconds timed per row")
     ap.add_argument("--time-budget", type=float, default=540.0,
                     help="stop starting new rows after this many seconds (rows left are noted)")
@@ -126,6 +127,10 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                 variants += [{"unroll": True}, {"attention": "xla"},
                              {"attention": "cudnn"}, {"attention": "xla", "unroll": True},
                              {"attention": "cudnn", "unroll": True}]
+                # Fused Pallas kernel: off GPU it runs in interpret mode (exact but slow), so
+                # only the tiny --quick sizes try it there.
+                if jax.default_backend() == "gpu" or bench.args.quick:
+                    variants += [{"attention": "pallas"}, {"attention": "pallas", "unroll": True}]
             for batch in batches:
                 px = jax.random.normal(jax.random.PRNGKey(batch), (batch, cfg.image_size,
                                                                    cfg.image_size, 3))
