@@ -95,6 +95,9 @@ def test_bad_inputs_raise():
         fused_attention(qkv, bias[:-3], 2, interpret=True)
     with pytest.raises(ValueError, match="heads_per_program"):
         fused_attention(qkv, bias, 2, interpret=True, heads_per_program=3)
+    with pytest.raises(ValueError, match="exceeds 256"):  # GPU path only: checked at trace time
+        fused_attention(jax.ShapeDtypeStruct((2, 257, 192), jnp.bfloat16),
+                        jax.ShapeDtypeStruct((192,), jnp.bfloat16), 1)
     with pytest.raises(ValueError, match="int32"):
         fused_attention(jax.ShapeDtypeStruct((1 << 20, 64, 96), jnp.bfloat16),
                         jax.ShapeDtypeStruct((96,), jnp.bfloat16), 1)

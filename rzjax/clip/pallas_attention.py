@@ -6,7 +6,10 @@ head group) per program with the scores kept in registers, and writes only the v
 rows of o [B, T, W]. T and Dh are padded to powers of two inside the kernel (Triton needs
 power-of-two tensors) with masked loads and stores, so no padded copy ever touches HBM on GPU.
 
-Forward only (no custom VJP): the CLIP towers are frozen in rzjax.
+Built for short sequences (image tower T=50, text tower T=77 causal); T above 256 is refused
+on GPU (use cuDNN there). ``interpret=True`` runs the same kernel through the Pallas
+interpreter (any backend, slow, same numbers) for CPU tests. Forward only (no custom VJP):
+the CLIP towers are frozen in rzjax.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from jax.experimental.pallas import triton as plgpu
 _MAX_ELEMENTS = 2**31 - 1
 # Finite (not -inf) so fully masked rows can never produce NaN through inf - inf.
 _MASK_VALUE = -0.7 * float(jnp.finfo(jnp.float32).max)
+# One program holds a [T_pad, T_pad] fp32 score tile; beyond 256 it cannot fit on chip.
+_MAX_SEQ_PAD = 256
 
 
 def _next_pow2(n: int) -> int:
@@ -61,9 +66,9 @@ def _kernel(qkv_ref, bias_ref, o_ref, *, seq, seq_pad, width, head_dim, head_pad
         def tile(chunk, head=head):
             # chunk 0/1/2 = q/k/v columns of this head inside the fused [.., 3W] row.
             cols = pl.ds(chunk * width + head * head_dim, head_pad)
-            x = plgpu.load(qkv_ref.at[rows, cols], mask=tile_ok, other=0)
+            x = plgpu.load(qkv_ref.at[rows, cols], mask=tile_ok, other=0.0)
             bias = plgpu.load(bias_ref.at[cols], mask=bias_ok,
-                              other=None if bias_ok is None else 0)
+                              other=None if bias_ok is None else 0.0)
             return x.astype(jnp.float32) + bias.astype(jnp.float32)[None, :]
 
         q = (tile(0) * scale).astype(dtype)
@@ -72,7 +77,7 @@ def _kernel(qkv_ref, bias_ref, o_ref, *, seq, seq_pad, width, head_dim, head_pad
         s = plgpu.dot(q, k, trans_b=True, precision=precision)  # fp32 accumulation
         s = jnp.where(key_ok, s, _MASK_VALUE)
         p = jnp.exp(s - jnp.max(s, axis=1)[:, None])
-        p = p / jnp.sum(p, axis=1)[:, None]
+        p = p * (1.0 / jnp.sum(p, axis=1))[:, None]  # T reciprocals instead of T*T divides
         o = plgpu.dot(p.astype(dtype), v, precision=precision)
         plgpu.store(o_ref.at[rows, pl.ds(head * head_dim, head_pad)], o.astype(o_ref.dtype),
                     mask=tile_ok)
@@ -108,6 +113,11 @@ def _fused_attention(qkv, bias, *, heads, causal, interpret, heads_per_program, 
     head_dim = w // heads
     # tl.dot needs every dimension >= 16.
     seq_pad, head_pad = max(16, _next_pow2(t)), max(16, _next_pow2(head_dim))
+    if seq_pad > _MAX_SEQ_PAD and not interpret:
+        raise ValueError(f"fused_attention keeps the whole [T, T] score tile in registers; "
+                         f"T={t} (padded {seq_pad}) exceeds {_MAX_SEQ_PAD}: use attention='cudnn'")
+    if num_warps is None:
+        num_warps = 4 if seq_pad <= 64 else 8  # [128, 128] fp32 scores on 4 warps would spill
     flat = qkv.reshape(b * t, 3 * w)  # free: contiguous
     out_rows, out_cols = b * t, w
     if interpret:
@@ -132,7 +142,7 @@ def _fused_attention(qkv, bias, *, heads, causal, interpret, heads_per_program, 
 
 
 def fused_attention(qkv, bias, heads: int, *, causal: bool = False, interpret: bool = False,
-                    heads_per_program: int = 1, num_warps: int = 4):
+                    heads_per_program: int = 1, num_warps: int | None = None):
     """softmax((q+bq)(k+bk)^T / sqrt(Dh)) (v+bv) from pre-bias fused QKV [B, T, 3W] -> [B, T, W]."""
     if not hasattr(qkv, "shape") or not hasattr(bias, "shape"):
         raise TypeError("fused_attention expects arrays for qkv and bias")
