@@ -120,3 +120,16 @@ def test_wiring_in_the_towers():
     ta = encode_text(params, tokens, config, attention="xla")
     tb = encode_text(params, tokens, config, attention="pallas")
     assert np.sum(np.asarray(ta) * np.asarray(tb), axis=-1).min() >= 0.9999
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(jax.default_backend() != "gpu", reason="the compiled Triton kernel needs a GPU")
+@pytest.mark.parametrize("dtype,t,causal", [(jnp.bfloat16, 50, False), (jnp.float32, 50, False),
+                                            (jnp.bfloat16, 77, True)])
+def test_compiled_kernel_matches_interpret_on_gpu(dtype, t, causal):
+    qkv, bias = _inputs(5, t, 768, dtype, seed=4)
+    out = fused_attention(qkv, bias, 12, causal=causal)
+    ref = fused_attention(qkv, bias, 12, causal=causal, interpret=True)
+    tol = 1e-5 if dtype == jnp.float32 else 2e-2
+    np.testing.assert_allclose(np.asarray(out, np.float32), np.asarray(ref, np.float32),
+                               atol=tol, rtol=tol)

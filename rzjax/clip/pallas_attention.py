@@ -41,9 +41,12 @@ def _compiler_params(num_warps: int):
 
 
 def _kernel(qkv_ref, bias_ref, o_ref, *, seq, seq_pad, width, head_dim, head_pad,
-            heads_per_program, causal, precision):
-    b = pl.program_id(0)
-    group = pl.program_id(1)
+            heads_per_program, groups, causal, precision):
+    # One flat grid, head groups fastest: programs that run together read neighbouring
+    # 128-byte column blocks of the same image's rows (DRAM locality), and a flat x grid has no
+    # 65535 limit on the batch (grid y/z have one).
+    pid = pl.program_id(0)
+    b, group = pid // groups, pid % groups
     rows = pl.ds(b * seq, seq_pad)
     # A row-only mask is constant along the contiguous axis, which lets Triton keep 16-byte
     # vector loads; the column term is added only when Dh itself needs padding.
@@ -129,11 +132,12 @@ def _fused_attention(qkv, bias, *, heads, causal, interpret, heads_per_program, 
     precision = lax.Precision.HIGHEST if qkv.dtype == jnp.float32 else None
     kernel = functools.partial(
         _kernel, seq=t, seq_pad=seq_pad, width=w, head_dim=head_dim, head_pad=head_pad,
-        heads_per_program=heads_per_program, causal=causal, precision=precision)
+        heads_per_program=heads_per_program, groups=heads // heads_per_program, causal=causal,
+        precision=precision)
     o = pl.pallas_call(
         kernel,
         out_shape=jax.ShapeDtypeStruct((out_rows, out_cols), qkv.dtype),
-        grid=(b, heads // heads_per_program),
+        grid=(b * (heads // heads_per_program),),
         compiler_params=_compiler_params(num_warps),
         interpret=interpret,
         name="clip_fused_attention",
