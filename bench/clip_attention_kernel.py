@@ -101,6 +101,7 @@ def main() -> int:
         if impl == "cudnn" and not gpu:
             row["note"] = "skipped: cuDNN needs a GPU"
             rows.append(row)
+            print(f"{impl:<7} {row['note']}")
             continue
         try:
             out = sync(fn())
@@ -124,7 +125,8 @@ def main() -> int:
                default=None)
     if best:
         print(f"best pallas: G={best['heads_per_program']} warps={best['num_warps']} "
-              f"{best['ms']} ms ({best['x_floor']}x floor, {best['speedup_vs_cudnn']}x vs cuDNN)")
+              f"{best['ms']} ms ({best['x_floor']}x floor"
+              + (f", {best['speedup_vs_cudnn']}x vs cuDNN)" if best["speedup_vs_cudnn"] else ")"))
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "results.csv"), "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=FIELDS)

@@ -104,7 +104,7 @@ def _check(qkv, bias, heads: int, heads_per_program: int):
         raise ValueError(f"qkv must be floating point; got {qkv.dtype}")
     if t < 1 or b < 1:
         raise ValueError(f"empty batch or sequence: qkv shape {qkv.shape}")
-    if (b * t + _next_pow2(t)) * w3 > _MAX_ELEMENTS:
+    if (b * t + max(16, _next_pow2(t))) * w3 > _MAX_ELEMENTS:
         raise ValueError(f"qkv {qkv.shape} exceeds int32 indexing; split the batch")
     return b, t, w
 
