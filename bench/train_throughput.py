@@ -49,6 +49,8 @@ def _parse():
     ap.add_argument("--resolution", type=int, default=224)
     ap.add_argument("--rows", default="dense,zero25,zero1")
     ap.add_argument("--updates-per-epoch", type=int, default=20)
+    ap.add_argument("--clip-attention", default="auto",
+                    help="CLIP attention kernel: auto, xla, cudnn or pallas")
     ap.add_argument("--chunk-size", type=int, default=None, help="render+embed chunk (memory)")
     ap.add_argument("--skip-oracle", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
@@ -92,10 +94,11 @@ def throughput(args) -> list[dict]:
         wrap = None
         if mode != "dense":
             cfg = RewardZeroConfig(interval=interval, resolution=args.resolution,
-                                   chunk_size=args.chunk_size)
+                                   chunk_size=args.chunk_size, clip_attention=args.clip_attention)
             wrap = make_wrap_env_fn(env, clip=clip, config=cfg)
         row = {"row": name, "reward": mode, "interval": interval or "",
-               "reward_model": label if mode != "dense" else "none",
+               "reward_model": (f"{label}, attention {args.clip_attention}"
+                                if mode != "dense" else "none"),
                "resolution": args.resolution if mode != "dense" else "",
                "num_envs": ppo.num_envs, "device": _device(), "note": ""}
         try:

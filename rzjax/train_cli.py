@@ -47,6 +47,8 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     g.add_argument("--baseline-prompt", action="append", default=[], help="VLM-RM baseline")
     g.add_argument("--vlmrm-alpha", type=float, default=0.5)
     g.add_argument("--clip-dtype", default="auto", choices=["auto", "float32", "bfloat16"])
+    g.add_argument("--clip-attention", default="auto", choices=["auto", "xla", "cudnn", "pallas"],
+                   help="CLIP attention kernel (auto: cuDNN on GPU in bf16, else XLA)")
     g.add_argument("--chunk-size", type=int, default=None,
                    help="render+embed at most this many envs at once")
     q = p.add_argument_group("PPO (defaults from rzjax/ppo_config.py)")
@@ -102,7 +104,8 @@ def configs_from_args(
         potential=args.potential, alpha=args.alpha, beta=args.beta, tau=args.tau, k=args.k,
         interval=args.interval, weight=args.weight, r_base=args.r_base,
         resolution=args.resolution, baseline_prompts=tuple(args.baseline_prompt),
-        vlmrm_alpha=args.vlmrm_alpha, clip_dtype=args.clip_dtype, chunk_size=args.chunk_size,
+        vlmrm_alpha=args.vlmrm_alpha, clip_dtype=args.clip_dtype,
+        clip_attention=args.clip_attention, chunk_size=args.chunk_size,
         mode="zero" if args.reward == "zero" else "dense+zero",
     )
     return ppo, rz

@@ -100,3 +100,20 @@ def test_config_validation():
     with pytest.raises(ValueError, match="potential"):
         RewardZeroConfig(potential="nope")
     assert RewardZeroConfig().beta == 0.1 and RewardZeroConfig().tau == 0.7
+    with pytest.raises(ValueError, match="clip_attention"):
+        RewardZeroConfig(clip_attention="flash")
+
+
+def test_clip_attention_reaches_the_embedder():
+    from rzjax import clip as rzclip
+    from rzjax.clip.layers import ATTENTION_IMPLS
+    from rzjax.reward.config import CLIP_ATTENTION
+    from rzjax.reward.embedder import as_embedder
+
+    assert CLIP_ATTENTION == ATTENTION_IMPLS
+    loaded = rzclip.tiny_random(0)
+    frames = (np.arange(2 * 32 * 32 * 3) % 251).reshape(2, 32, 32, 3).astype(np.uint8)
+    ref = as_embedder(loaded, jnp.float32, "xla").embed_images(frames)
+    fused = as_embedder(loaded, jnp.float32, "pallas").embed_images(frames)  # interpreter on CPU
+    assert as_embedder(loaded, jnp.float32, "pallas")._attention == "pallas"
+    np.testing.assert_allclose(np.asarray(fused), np.asarray(ref), atol=1e-5)

@@ -8,6 +8,7 @@ POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
 MODES = ("dense+zero", "zero")
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
+CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,6 +35,8 @@ class RewardZeroConfig:
         held in between; the paper used 25 (ablation 50); 1 is our default.
       resolution: render size (square) fed to CLIP; None = the CLIP model's input size.
       clip_dtype: CLIP compute dtype; "auto" = bfloat16 on GPU, float32 elsewhere.
+      clip_attention: CLIP attention kernel ("auto" = cuDNN on GPU in bf16, else XLA; "xla",
+        "cudnn", or "pallas", the fused Pallas kernel; see docs/clip.md).
       chunk_size: render+embed at most this many envs at once (bounds memory); None = all.
     """
 
@@ -50,6 +53,7 @@ class RewardZeroConfig:
     interval: int = 1
     resolution: int | None = None
     clip_dtype: str = "auto"
+    clip_attention: str = "auto"
     chunk_size: int | None = None
 
     def __post_init__(self):
@@ -62,6 +66,8 @@ class RewardZeroConfig:
         check(self.mode in MODES, f"mode={self.mode!r}, valid: {MODES}")
         check(self.clip_dtype in CLIP_DTYPES,
               f"clip_dtype={self.clip_dtype!r}, valid: {CLIP_DTYPES}")
+        check(self.clip_attention in CLIP_ATTENTION,
+              f"clip_attention={self.clip_attention!r}, valid: {CLIP_ATTENTION}")
         check(0.0 <= self.alpha <= 1.0, f"alpha={self.alpha} must be in [0, 1]")
         check(0.0 <= self.vlmrm_alpha <= 1.0, f"vlmrm_alpha={self.vlmrm_alpha} must be in [0, 1]")
         check(self.k > 0, f"k={self.k} must be > 0")

@@ -50,13 +50,14 @@ def model_label(config: Any, name: str | None = None) -> str:
 class ClipEmbedder:
     """Wraps ``rzjax.clip.LoadedCLIP`` ``(params, config, tokenizer)``; params are closed over."""
 
-    def __init__(self, loaded: Any, dtype: Any = jnp.float32):
+    def __init__(self, loaded: Any, dtype: Any = jnp.float32, attention: str = "auto"):
         from rzjax import clip as rzclip  # local: the reward is importable without CLIP
 
         params, config, tokenizer = loaded
         self._clip = rzclip
         self._params, self._config, self._tokenizer = params, config, tokenizer
         self._dtype = dtype
+        self._attention = attention
         self.image_size = int(config.image_size)
         self.name = model_label(config)
 
@@ -67,12 +68,14 @@ class ClipEmbedder:
 
     def embed_images(self, frames: jax.Array) -> jax.Array:
         """uint8[B, H, W, 3] -> float32[B, D] (CLIP preprocess + image tower)."""
-        emb = self._clip.embed_frames(self._params, frames, self._config, self._dtype)
+        emb = self._clip.embed_frames(self._params, frames, self._config, self._dtype,
+                                     attention=self._attention)
         return jnp.asarray(emb, jnp.float32)
 
     def embed_tokens(self, tokens: jax.Array) -> jax.Array:
         """int32[N, 77] -> float32[N, D] (CLIP text tower)."""
-        emb = self._clip.encode_text(self._params, tokens, self._config, self._dtype)
+        emb = self._clip.encode_text(self._params, tokens, self._config, self._dtype,
+                                     attention=self._attention)
         return jnp.asarray(emb, jnp.float32)
 
     def embed_text(self, sentences: Sequence[str]) -> np.ndarray:
@@ -81,12 +84,12 @@ class ClipEmbedder:
         return np.asarray(jax.jit(self.embed_tokens)(tokens), np.float32)
 
 
-def as_embedder(clip: Any, dtype: Any = jnp.float32) -> Embedder:
+def as_embedder(clip: Any, dtype: Any = jnp.float32, attention: str = "auto") -> Embedder:
     """Accept an ``Embedder`` as is, or wrap a ``LoadedCLIP``-like triple."""
     if hasattr(clip, "embed_images") and hasattr(clip, "embed_text"):
         return clip
     if isinstance(clip, tuple) and len(clip) == 3:
-        return ClipEmbedder(clip, dtype)
+        return ClipEmbedder(clip, dtype, attention)
     raise TypeError(
         "clip must be an rzjax.clip.LoadedCLIP (params, config, tokenizer) or an object with "
         f"embed_images / embed_text methods; got {type(clip).__name__}"

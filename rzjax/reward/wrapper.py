@@ -121,7 +121,7 @@ class RewardZeroWrapper(Wrapper):
             raise ValueError(f"potential={config.potential!r} needs a CLIP model (clip=...)")
         if config.potential == "caption" and caption_fn is None:
             raise ValueError('potential="caption" needs caption_fn(frames) -> int32[B, 77] tokens')
-        self._embedder = as_embedder(clip, resolve_dtype(config.clip_dtype))
+        self._embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
         resolution = config.resolution or int(self._embedder.image_size)
         self._render = _resolve_render_fn(env, render_fn, camera, resolution)
         self._text = text_embeddings or embed_text_once(
@@ -313,7 +313,7 @@ def make_wrap_env_fn(
     if config.uses_clip:
         if clip is None:
             raise ValueError(f"potential={config.potential!r} needs a CLIP model (clip=...)")
-        embedder = as_embedder(clip, resolve_dtype(config.clip_dtype))
+        embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
         text = embed_text_once(embedder, goal_sentences(goal, env), config.baseline_prompts)
         clip = embedder
     return functools.partial(
