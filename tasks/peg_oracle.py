@@ -19,8 +19,8 @@ from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 GRASP_OFFSET = 0.01  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.05
 STANDOFF = 0.025  # head stops this far before the entrance while aligning
-PUSH_STEP = 0.012  # metres of insertion per step
-LIFT_CLEAR = 0.025  # lift the peg this high before turning it: a twist on the table ejects it
+PUSH_STEP = 0.02  # metres of insertion commanded per step (the lagging PD drives make ~half)
+LIFT_CLEAR = 0.015  # lift the peg this high before turning it: a twist on the table ejects it
 KI = 0.4  # integral gain on the head's lateral error: the P servo alone settles ~2 mm off
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase

@@ -179,9 +179,6 @@ def test_oracle_signals_rise(rollout):
         assert rising(dense[: int(np.argmax(dense)) + 1], frac=0.5), np.round(dense, 2)
 
 
-@pytest.mark.xfail(reason="peg oracle not yet reliable in 100 steps (grasps, carries and starts "
-                          "inserting, but runs out of time or jams); see the task report",
-                   strict=False)
 def test_oracle_solves(rollout):
     _, traj = rollout
     for i, seed in enumerate(ORACLE_SEEDS):
