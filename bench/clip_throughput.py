@@ -42,6 +42,8 @@ def _parse():
     ap.add_argument("--no-variants", action="store_true",
                     help="skip the rzjax implementation variants (unrolled, cuDNN and "
                          "Pallas attention)")
+    ap.add_argument("--variant-filter", default="",
+                    help="only the variants whose attention impl contains this (e.g. pallas)")
     ap.add_argument("--min-time", type=float, default=1.0, help="seconds timed per row")
     ap.add_argument("--time-budget", type=float, default=540.0,
                     help="stop starting new rows after this many seconds (rows left are noted)")
@@ -131,6 +133,10 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                 # only the tiny --quick sizes try it there.
                 if jax.default_backend() == "gpu" or bench.args.quick:
                     variants += [{"attention": "pallas"}, {"attention": "pallas", "unroll": True}]
+                if bench.args.variant_filter:  # keep the default row and the matching variants
+                    variants = [variants[0]] + [
+                        kw for kw in variants[1:]
+                        if bench.args.variant_filter in kw.get("attention", "")]
             for batch in batches:
                 px = jax.random.normal(jax.random.PRNGKey(batch), (batch, cfg.image_size,
                                                                    cfg.image_size, 3))
@@ -154,7 +160,7 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                               lambda x: x.block_until_ready(), flops,
                               check if batch >= n_ref else None)
                 del px
-            if dtype == "bf16" and not bench.args.no_variants:
+            if dtype == "bf16" and not (bench.args.no_variants or bench.args.variant_filter):
                 frames_rows(bench, cfg, p, max(batches), flops)
         del params
 
