@@ -18,7 +18,9 @@ Observation (35): qpos 9, qvel 9, tcp_pose 7, goal_pos 3, obj_pose 7 (poses xyz 
 0.2 m away), 0.5 at the success boundary, 1 with the cube at the target's centre.
 
 Physics (MJX deviations): sim_dt 0.01 s as ManiSkill (5 substeps per 0.05 s control step),
-implicitfast, 4 Newton iterations, 8 line-search iterations, elliptic cones (with pyramidal
+implicitfast, 4 Newton iterations, 4 line-search iterations (8 gave the same oracle success
+on 16 seeds and is 1.16x slower on an H100: bench/env_throughput.py --variants), elliptic cones
+(with pyramidal
 cones 4 iterations let the light cube's box-box contacts blow up in ~5% of pushes; elliptic
 cones also need 3 instead of 4 rows per contact). Explicit contact
 pairs only (pads-cube, hand-cube, cube-table, pads-table) with PhysX's averaged friction
@@ -58,7 +60,7 @@ class PushCubeConfig(TaskConfig):
     episode_length: int = 50
     sim_dt: float = 0.01
     solver_iterations: int = 4
-    ls_iterations: int = 8
+    ls_iterations: int = 4
     cone: str = "elliptic"
     robot_init_qpos_noise: float = 0.02
     cube_half_size: float = 0.02
