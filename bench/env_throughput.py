@@ -186,6 +186,7 @@ def main() -> int:
                     row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
                 rows.append(row)
                 print(_fmt(row), flush=True)
+                _write(args.out, rows, skipped, device)  # keep finished rows if cut short
     _write(args.out, rows, skipped, device)
     print(_table(rows, skipped))
     return 0
