@@ -25,6 +25,7 @@ KI = 0.4  # integral gain on the head's lateral error: the P servo alone settles
 GRIP_CLOSED = -0.3  # finger target 7.5 mm: a gentler squeeze, which MJX contacts hold
 # (max steps, max TCP metres per step) of each phase
 PHASE_LIMITS = ((25, 0.05), (10, 0.04), (4, 0.02), (5, 0.03), (40, 0.05), (60, 0.03))
+INSERT_MAX_ACTION = 0.5  # largest arm action while inserting (insertion needs ~0.3)
 MAX_DR = 0.5  # commanded turn per step: asks several joints to share the yaw (each lags its PD)
 
 
@@ -61,8 +62,11 @@ def oracle(task) -> Oracle:
         grasp_mat = _top_down(peg_mat, tcp_mat)
         grasp_rot = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
         # Descend while still turning (the open fingers clear the peg by 2 cm a side): the
-        # hover height shrinks with the remaining turn instead of waiting for it to finish.
-        hover = grasp.at[2].add(jnp.clip(0.1 * grasp_rot, 0.015, PRE_GRASP_HEIGHT))
+        # hover height shrinks with the remaining turn and sideways distance instead of waiting
+        # for both to vanish, but keeps the pads 1.5 cm above the peg's top face until phase 1.
+        xy_err = jnp.linalg.norm((grasp - tcp_pos)[:2])
+        hover = grasp.at[2].add(jnp.clip(0.1 * grasp_rot + 2.0 * xy_err,
+                                         cfg.peg_half_width + 0.015, PRE_GRASP_HEIGHT))
 
         # Carrying: the hand turns by the rotation that takes the peg's measured frame onto the
         # hole's (yaw, the tilt the compliant grasp picks up, and roll: a square peg rolled by
@@ -84,9 +88,11 @@ def oracle(task) -> Oracle:
         # leaves a steady offset of 1-3 mm that P alone never removes, and the hole leaves 3 mm).
         e = box_mat.T @ (hole - head)
         lat = jnp.linalg.norm(e[1:])
-        integ = jnp.where(phase >= 4, jnp.clip(ostate["i"] + e[1:], -0.01, 0.01), 0.0)
-        centred = jnp.clip((0.003 - lat) / 0.0015, 0.0, 1.0)
         inside = e[0] < length - 0.01  # the walls guide the head once it is 1 cm in
+        # Inside, the walls hold the head: integrating there only winds up a push into a wall.
+        step_i = jnp.where(inside, 0.0, e[1:])
+        integ = jnp.where(phase >= 4, jnp.clip(ostate["i"] + step_i, -0.01, 0.01), 0.0)
+        centred = jnp.clip((0.003 - lat) / 0.0015, 0.0, 1.0)
         far = e[0] > length + 0.01  # a centimetre or more before the entrance
         push = jnp.where(inside, 1.25 * PUSH_STEP,
                          jnp.where(far, 2.0, 1.0) * PUSH_STEP * centred)
@@ -103,6 +109,11 @@ def oracle(task) -> Oracle:
         max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
         action = pose_step_action(task.mjx_model, data, task.idx, targets_pos[phase],
                                   targets_mat[phase], grip, max_dp=max_dp, max_dr=MAX_DR)
+        # While inserting, a large joint step means the IK is fighting the walls or nearing a
+        # singularity; capping it keeps a wrench from launching the peg out of the grasp.
+        cap = jnp.where(phase == 5, INSERT_MAX_ACTION, 1.0)
+        arm = action[:7] / jnp.maximum(1.0, jnp.max(jnp.abs(action[:7])) / cap)
+        action = action.at[:7].set(arm)
 
         # Phase transitions from measured errors, with per-phase time limits.
         err = jnp.linalg.norm(targets_pos[phase] - tcp_pos)
