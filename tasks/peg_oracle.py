@@ -1,10 +1,13 @@
 """Scripted PegInsertionSide solver: grasp the peg, carry it in front of the hole, push it in.
 
 Pure JAX through the task's own 8-D pd_joint_delta_pos action. A phase counter in the oracle
-state walks through: 0 above the grasp point, 1 descend, 2 close, 3 lift, 4 align the peg with
-the hole axis in front of the entrance, 5 insert. Phases 3-5 servo the *peg*: the hand turns by
-the rotation taking the measured peg axis onto the hole axis, and the TCP moves by the measured
-error of the peg's head, so slip in the hand is corrected every step.
+state walks through: 0 above the grasp point (turning and descending together), 1 descend,
+2 close, 3 lift straight up, 4 align the peg with the hole in front of the entrance, 5 insert.
+Phases 4-5 servo the *peg*: the hand turns by the rotation taking the measured peg frame onto
+the hole frame (axis and roll), and the TCP moves by the measured error of the peg's head plus
+an integral term, so slip in the hand and the arm's steady droop are corrected every step.
+The hand's yaw rate (each joint makes ~0.04 rad a step under its lagging PD drive) is what
+bounds the episode, so every phase overlaps turning with moving where that is safe.
 """
 
 from __future__ import annotations
