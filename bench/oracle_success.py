@@ -120,17 +120,22 @@ def main() -> int:
             row.update(passed=False, note=f"{type(exc).__name__}: {str(exc)[:200]}")
         rows.append(row)
         print(_fmt(row), flush=True)
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "results.csv"), "w", newline="") as f:
+        _write(args.out, rows, device, seeds)  # keep finished rows if cut short
+    print("\n".join(_fmt(r) for r in rows))
+    return 0 if all(r.get("passed") for r in rows) else 1
+
+
+def _write(out: str, rows: list[dict], device: str, seeds: list[int]) -> None:
+    """Write results.csv and results.json under ``out``."""
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         for r in rows:
             w.writerow({k: r.get(k, "") for k in FIELDS})
-    with open(os.path.join(args.out, "results.json"), "w") as f:
+    with open(os.path.join(out, "results.json"), "w") as f:
         json.dump({"device": device, "required": REQUIRED, "baseline": "uniform random actions",
                    "seeds": seeds, "rows": rows}, f, indent=1, default=float)
-    print("\n".join(_fmt(r) for r in rows))
-    return 0 if all(r.get("passed") for r in rows) else 1
 
 
 def _fmt(r: dict) -> str:
