@@ -199,3 +199,14 @@ def test_caption_method_is_pluggable(tmp_path):
     )
     assert "caption" in res.paper and res.latency_s["caption"] > 0
     assert len(res.paper["caption"][0].potentials) == 4
+
+
+def test_cache_key_follows_task_and_oracle_code():
+    """Cached episodes must be re-rolled when the task or oracle code changes."""
+    from rzjax.completion.episodes import code_digest
+    from rzjax.tasks import drawer_oracle, open_drawer, push_cube
+
+    a = code_digest(*open_drawer.OpenDrawer.__mro__, drawer_oracle.oracle)
+    assert a == code_digest(drawer_oracle.oracle, *open_drawer.OpenDrawer.__mro__)  # stable
+    assert a != code_digest(*open_drawer.OpenDrawer.__mro__)  # the oracle's source counts
+    assert a != code_digest(*push_cube.PushCube.__mro__, drawer_oracle.oracle)

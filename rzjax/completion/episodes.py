@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -42,7 +44,7 @@ class TaskHandle:
     goal: str
     camera: str
     n_steps: int
-    config_repr: str  # part of the cache key, so a changed task config re-rolls
+    config_repr: str  # part of the cache key, so a changed task config or code re-rolls
 
 
 def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskHandle:
@@ -51,16 +53,27 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
     from rzjax.tasks.base import oracle
 
     env = tasks.make(name)
+    orc = oracle(env)
     return TaskHandle(
         name=name,
         env=env,
-        oracle=oracle(env),
+        oracle=orc,
         render_fn=env.render_fn(height, width),
         goal=env.goal,
         camera=env.camera,
         n_steps=int(env.episode_length),
-        config_repr=repr(env.config),
+        config_repr=f"{env.config!r} code {code_digest(*type(env).__mro__, orc.act)}",
     )
+
+
+def code_digest(*objects: Any) -> str:
+    """Digest of the source modules of ``objects`` (a task class, its oracle), so cached
+    episodes are re-rolled when the task or oracle code changes, not only its config."""
+    h = hashlib.sha1()
+    modules = {getattr(inspect.getmodule(o), "__name__", "") for o in objects}
+    for name in sorted(m for m in modules if m.startswith("rzjax")):  # not builtins / brax
+        h.update(inspect.getsource(sys.modules[name]).encode())
+    return h.hexdigest()[:12]
 
 
 @dataclasses.dataclass(frozen=True)
