@@ -34,7 +34,9 @@ Observation (32): Panda qpos 9, qvel 9, tcp_pose 7, handle - tcp 3, drawer q 1, 
 Contacts are explicit pairs only: a capsule pad in each finger tip against the handle bar and the
 drawer front (friction 1.5, the average of the finger's 2.0 and the cabinet's 1.0; stiff solref
 0.01 and Panda joint armature 0.5, see ``peg_insertion.stiffen_panda``). Physics step 0.005 s
-(10 substeps per 0.05 s control step). ``progress`` = q / travel, clipped to [0, 1].
+(10 substeps per 0.05 s control step). ``progress`` = q / (0.75 travel), clipped to [0, 1]: the
+opening that ManiSkill's success asks for counts as complete, so progress 1 is success (minus
+the drawer's speed test), as the completion-sense benchmark's 100 % keyframe needs.
 """
 
 from __future__ import annotations
@@ -304,6 +306,7 @@ class OpenDrawer(MjxTask):
         return obs, self.terms(data)
 
     def progress(self, state: State) -> jax.Array:
-        """Opening fraction q / travel in [0, 1]."""
+        """Opening toward the success threshold, q / (0.75 travel), clipped to [0, 1]."""
         q = state.pipeline_state.qpos[self.drawer_qpos]
-        return jnp.clip(q / self._config.drawer_travel, 0.0, 1.0).astype(jnp.float32)
+        target = MIN_OPEN_FRAC * self._config.drawer_travel
+        return jnp.clip(q / target, 0.0, 1.0).astype(jnp.float32)

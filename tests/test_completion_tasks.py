@@ -79,7 +79,8 @@ def test_keyframe_progress_near_nominal_stages(bench):
 
 
 @pytest.mark.xfail(
-    reason="open_drawer's scripted oracle is WIP (issue 4): 0 progress so far", strict=False
+    reason="open_drawer's oracle succeeds late (~step 86 of 100) and not on every seed "
+           "(issue 4/6); res.missing_tasks names the task", strict=False
 )
 def test_every_paper_task_succeeds(bench):
     res, _, _ = bench
