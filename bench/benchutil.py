@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import ast
+import csv
+import json
+import os
 import time
 
 
@@ -31,23 +35,35 @@ def roofline(jax, jnp, n: int, dtype, min_time: float) -> float:
     return 2 * n**3 / sec / 1e12
 
 
+def parse_overrides(item: str) -> dict:
+    """'ls_iterations=4,cone=elliptic' -> {'ls_iterations': 4, 'cone': 'elliptic'}."""
+    if ";" in item:
+        raise ValueError(f"overrides {item!r}: one set of k=v pairs only (no ';')")
+    overrides = {}
+    for kv in item.split(","):
+        if "=" not in kv:
+            raise ValueError(f"overrides {item!r}: expected k=v pairs, got {kv!r}")
+        k, v = (x.strip() for x in kv.split("=", 1))
+        try:
+            overrides[k] = ast.literal_eval(v)
+        except (ValueError, SyntaxError):
+            overrides[k] = v  # bare strings such as cone=pyramidal
+    return overrides
+
+
 def parse_variants(text: str) -> list[tuple[str, dict]]:
     """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
-    import ast
+    items = [v.strip() for v in text.split(";") if v.strip()]
+    return [(item, {} if item == "base" else parse_overrides(item)) for item in items]
 
-    out = []
-    for item in (v.strip() for v in text.split(";")):
-        if not item:
-            continue
-        overrides = {}
-        if item != "base":
-            for kv in item.split(","):
-                if "=" not in kv:
-                    raise ValueError(f"variant {item!r}: expected k=v pairs, got {kv!r}")
-                k, v = (x.strip() for x in kv.split("=", 1))
-                try:
-                    overrides[k] = ast.literal_eval(v)
-                except (ValueError, SyntaxError):
-                    overrides[k] = v  # bare strings such as cone=pyramidal
-        out.append((item, overrides))
-    return out
+
+def write_results(out: str, fields: list[str], rows: list[dict], meta: dict) -> None:
+    """Write ``rows`` to out/results.csv (columns ``fields``), ``meta`` + rows to results.json."""
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in fields})
+    with open(os.path.join(out, "results.json"), "w") as f:
+        json.dump({**meta, "rows": rows}, f, indent=1, default=float)

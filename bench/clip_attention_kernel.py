@@ -17,13 +17,11 @@ Writes results/clip_attention_kernel/{results.csv,results.json} and prints a tab
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import sys
 import traceback
 
-from benchutil import time_calls  # noqa: E402  (bench/ is on sys.path)
+from benchutil import time_calls, write_results  # noqa: E402  (bench/ is on sys.path)
 
 FIELDS = ["impl", "heads_per_program", "num_warps", "ms", "floor_ms", "x_floor", "speedup_vs_cudnn",
           "max_abs_err", "batch", "seq", "heads", "head_dim", "causal", "device", "note"]
@@ -127,14 +125,8 @@ def main() -> int:
         print(f"best pallas: G={best['heads_per_program']} warps={best['num_warps']} "
               f"{best['ms']} ms ({best['x_floor']}x floor"
               + (f", {best['speedup_vs_cudnn']}x vs cuDNN)" if best["speedup_vs_cudnn"] else ")"))
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "results.csv"), "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=FIELDS)
-        wr.writeheader()
-        wr.writerows(rows)
-    with open(os.path.join(args.out, "results.json"), "w") as fh:
-        json.dump({"device": device, "baseline": "cudnn", "copy_gb_s": bandwidth / 1e9,
-                   "argv": sys.argv[1:], "rows": rows}, fh, indent=1)
+    write_results(args.out, FIELDS, rows, {"device": device, "baseline": "cudnn",
+                                           "copy_gb_s": bandwidth / 1e9, "argv": sys.argv[1:]})
     print(f"wrote {args.out}/results.csv")
     return 0
 

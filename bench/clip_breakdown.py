@@ -18,13 +18,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
-import json
 import os
 import sys
 from unittest import mock
 
-from benchutil import roofline, time_calls  # noqa: E402  (bench/ is on sys.path)
+from benchutil import roofline, time_calls, write_results  # noqa: E402  (bench/ is on sys.path)
 
 ABLATIONS = {  # name -> parts left out
     "full": (),
@@ -122,14 +120,8 @@ def main() -> int:
         print(f"{name:<20} {r['ms_per_batch']:>9.3f} ms {r['img_per_s']:>10,.0f} img/s "
               f"saved {r['ms_saved_vs_full']:>7.3f} ms ({r['frac_of_full']:.2f} of full) "
               f"{r['roofline_frac']:.0%} of roofline", flush=True)
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "results.csv"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(args.out, "results.json"), "w") as fh:
-        json.dump({"device": device, "roofline_tflops": roof, "baseline": "full", "rows": rows},
-                  fh, indent=1)
+    write_results(args.out, FIELDS, rows,
+                  {"device": device, "roofline_tflops": roof, "baseline": "full"})
     print(f"wrote {args.out}/results.csv")
     return 0
 

@@ -24,15 +24,13 @@ Goal (issue 4): >= 300k env-steps/s for push_cube at 4096 envs on one H100.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import os
 import platform
 import sys
 import time
 import traceback
 
-from benchutil import parse_variants  # noqa: E402  (bench/ is on sys.path)
+from benchutil import parse_variants, write_results  # noqa: E402  (bench/ is on sys.path)
 
 GOAL = {"push_cube": (4096, 300_000)}
 FIELDS = ["task", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
@@ -212,17 +210,10 @@ def _table(rows, skipped) -> str:
 
 
 def _write(out: str, rows, skipped, device: str) -> None:
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in FIELDS})
-    meta = {"device": device, "host": platform.node(), "python": sys.version.split()[0],
-            "baseline": "MuJoCo C mj_step, one CPU core, same model and controller",
-            "xla_flags": os.environ.get("XLA_FLAGS", ""), "skipped": skipped, "rows": rows}
-    with open(os.path.join(out, "results.json"), "w") as f:
-        json.dump(meta, f, indent=1, default=float)
+    write_results(out, FIELDS, rows, {
+        "device": device, "host": platform.node(), "python": sys.version.split()[0],
+        "baseline": "MuJoCo C mj_step, one CPU core, same model and controller",
+        "xla_flags": os.environ.get("XLA_FLAGS", ""), "skipped": skipped})
 
 
 if __name__ == "__main__":

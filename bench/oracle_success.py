@@ -15,14 +15,11 @@ Writes results/oracle_success/{results.csv,results.json} and prints a table.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
-import os
 import sys
 import time
 import traceback
 
-from benchutil import parse_variants  # noqa: E402  (bench/ is on sys.path)
+from benchutil import parse_overrides, write_results  # noqa: E402  (bench/ is on sys.path)
 
 REQUIRED = 0.9
 FIELDS = ["task", "seeds", "oracle_success", "random_success", "mean_first_success_step",
@@ -101,7 +98,7 @@ def main() -> int:
         args.seeds = 8
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
-    overrides = parse_variants(args.set)[0][1] if args.set else {}
+    overrides = parse_overrides(args.set) if args.set else {}
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     rows = []
     for name in names:
@@ -127,15 +124,8 @@ def main() -> int:
 
 def _write(out: str, rows: list[dict], device: str, seeds: list[int]) -> None:
     """Write results.csv and results.json under ``out``."""
-    os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in FIELDS})
-    with open(os.path.join(out, "results.json"), "w") as f:
-        json.dump({"device": device, "required": REQUIRED, "baseline": "uniform random actions",
-                   "seeds": seeds, "rows": rows}, f, indent=1, default=float)
+    write_results(out, FIELDS, rows, {"device": device, "required": REQUIRED,
+                                      "baseline": "uniform random actions", "seeds": seeds})
 
 
 def _fmt(r: dict) -> str:

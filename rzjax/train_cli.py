@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable, Sequence
 
 from rzjax.ppo_config import PPOConfig
-from rzjax.reward.config import RewardZeroConfig
+from rzjax.reward.config import CLIP_ATTENTION, CLIP_DTYPES, RewardZeroConfig
 
 
 def _task_names() -> list[str]:
@@ -46,8 +46,8 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
                    help="goal sentence (repeat for a prompt ensemble; default: the task's)")
     g.add_argument("--baseline-prompt", action="append", default=[], help="VLM-RM baseline")
     g.add_argument("--vlmrm-alpha", type=float, default=0.5)
-    g.add_argument("--clip-dtype", default="auto", choices=["auto", "float32", "bfloat16"])
-    g.add_argument("--clip-attention", default="auto", choices=["auto", "xla", "cudnn", "pallas"],
+    g.add_argument("--clip-dtype", default="auto", choices=CLIP_DTYPES)
+    g.add_argument("--clip-attention", default="auto", choices=CLIP_ATTENTION,
                    help="CLIP attention kernel (auto: cuDNN on GPU in bf16, else XLA)")
     g.add_argument("--chunk-size", type=int, default=None,
                    help="render+embed at most this many envs at once")
