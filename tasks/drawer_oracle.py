@@ -1,27 +1,77 @@
 """Scripted OpenCabinetDrawer solver: reach the handle from the front, grasp it, pull it open.
 
-Pure JAX through the task's own 8-D action. Phases: 0 pre-grasp 8 cm in front of the handle
-(gripper pointing into the cabinet, fingers closing horizontally around the vertical bar),
-1 approach, 2 close, 3 pull along the slide axis to 85 % of the travel, 4 hold still.
+Pure JAX through the task's own 8-D action. Phases: 0 pre-grasp a few cm out along the approach
+axis, 1 approach, 2 close, 3 pull along the slide axis to 85 % of the travel, 4 hold still.
+
+The grasp points the fingers into the cabinet *and* ``tilt`` down (fingers still closing
+horizontally across the vertical bar). Why: a level approach needs the wrist (joint 6) past its
+3.75 rad limit with the rest pose's roll, or a ~pi turn of joint 5 (~40 steps at the 1 rad/s
+that pd_joint_delta_pos allows) with the other roll; tilted ~50 degrees the rest pose only
+pitches, so the grasp is reached in ~25 steps. The pull is then joint-speed bound too (joint 2
+swings ~1 rad), and success needs the drawer slowed to 0.1 m/s, so the pull overshoots the 75 %
+threshold and decelerates into it. A slipped grasp (handle away from the TCP while pulling)
+reopens the gripper and starts over from the pre-grasp.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax.numpy as jnp
 
 from rzjax.tasks.base import Oracle
 from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
 
-PRE_GRASP = 0.08
-PULL_FRACTION = 0.85
-GRIP_CLOSED = -0.5
-# (max steps, max TCP metres per step) of each phase
-PHASE_LIMITS = ((40, 0.05), (12, 0.03), (5, 0.01), (45, 0.02), (1000, 0.02))
+__all__ = ["DrawerOracleConfig", "oracle"]
 
 
-def oracle(task) -> Oracle:
+@dataclasses.dataclass(frozen=True)
+class DrawerOracleConfig:
+    """Tuning of the scripted drawer solver (defaults measured in MJX, see the README)."""
+
+    tilt: float = 0.9  # rad of the approach axis below the horizontal
+    pre_grasp: float = 0.06  # m back from the handle along the approach axis
+    # While the TCP is still below the pre-grasp (it rises from under the cabinet), aim this far
+    # further out along the slide, fading out over ``staging[1]`` m of height: rising straight
+    # in, an open finger pad can catch under the bar and drag the drawer open.
+    staging: tuple[float, float] = (0.06, 0.08)
+    pull_fraction: float = 0.85  # of the travel; beyond 0.75 so the drawer stops past it
+    grip_closed: float = -0.5  # gentle squeeze: MJX contacts give way under a -1 command
+    pre_grasp_tol: tuple[float, float] = (0.04, 0.25)  # m, rad to leave the pre-grasp
+    approach_tol: float = 0.008  # m
+    close_steps: int = 3
+    slip_dist: float = 0.04  # m between TCP and handle that counts as a lost grasp
+    max_dr: float = 0.3  # rad per step
+    # (max steps, max TCP metres per step) of each phase
+    phase_limits: tuple[tuple[int, float], ...] = (
+        (40, 0.05), (12, 0.04), (5, 0.01), (45, 0.03), (1000, 0.03))
+
+    def __post_init__(self):
+        if len(self.phase_limits) != 5:
+            raise ValueError(f"phase_limits needs 5 (steps, max_dp) pairs, got "
+                             f"{len(self.phase_limits)}")
+        if not 0.0 <= self.tilt < 1.5:
+            raise ValueError(f"tilt {self.tilt} rad must be in [0, 1.5)")
+        if not 0.75 < self.pull_fraction <= 1.0:
+            raise ValueError(f"pull_fraction {self.pull_fraction} must be in (0.75, 1]")
+        if self.close_steps < 1:
+            raise ValueError(f"close_steps {self.close_steps} must be >= 1")
+
+
+def grasp_frame(slide: jnp.ndarray, tilt: float) -> jnp.ndarray:
+    """TCP frame for the bar: z into the cabinet tilted down, y horizontal across the bar."""
+    z = jnp.cos(tilt) * (-slide) + jnp.sin(tilt) * jnp.array([0.0, 0.0, -1.0])
+    # This sign of y is the rest pose's roll (TCP y = -world y for a cabinet facing -x).
+    y = jnp.cross(jnp.array([0.0, 0.0, 1.0]), slide)
+    return jnp.stack([jnp.cross(y, z), y, z], axis=1)
+
+
+def oracle(task, config: DrawerOracleConfig = DrawerOracleConfig()) -> Oracle:
     """The scripted solver of an ``OpenDrawer`` task instance."""
+    c = config
     travel = task.config.drawer_travel
+    limits = jnp.asarray([lim[0] for lim in c.phase_limits], jnp.int32)
+    max_dps = jnp.asarray([lim[1] for lim in c.phase_limits], jnp.float32)
 
     def init(state):
         return {"phase": jnp.int32(0), "t": jnp.int32(0)}
@@ -32,39 +82,29 @@ def oracle(task) -> Oracle:
         tcp_mat = data.site_xmat[task.idx.tcp_site].reshape(3, 3)
         phase, t = ostate["phase"], ostate["t"]
         slide = s["slide_dir"]
-        # TCP z into the cabinet, closing axis (TCP y) horizontal across the vertical bar. Of
-        # the two signs only this one is reachable from the rest pose without the damped
-        # least-squares path running into the wrist limits (checked offline over the ranges).
-        z = -slide
-        y = jnp.cross(slide, jnp.array([0.0, 0.0, 1.0]))
-        grasp_mat = jnp.stack([jnp.cross(y, z), y, z], axis=1)
-        closed_handle = s["handle_pos"] - s["q"] * slide
-        targets = jnp.stack([
-            s["handle_pos"] + PRE_GRASP * slide,
-            s["handle_pos"],
-            s["handle_pos"],
-            closed_handle + PULL_FRACTION * travel * slide,
-            closed_handle + PULL_FRACTION * travel * slide,
-        ])
-        # Squeeze gently (finger target 2.5 mm inside the bar's faces): MJX contacts give way
-        # under the full 30 N PD push of a -1 command.
-        grip = jnp.where(phase >= 2, GRIP_CLOSED, 1.0)
-        max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
+        grasp_mat = grasp_frame(slide, c.tilt)
+        pull_to = s["handle_pos"] + (c.pull_fraction * travel - s["q"]) * slide
+        pre = s["handle_pos"] - c.pre_grasp * grasp_mat[:, 2]
+        low = jnp.clip((pre[2] - s["tcp_pos"][2]) / c.staging[1], 0.0, 1.0)
+        targets = jnp.stack([pre + c.staging[0] * low * slide, s["handle_pos"],
+                             s["handle_pos"], pull_to, pull_to])
+        grip = jnp.where(phase >= 2, c.grip_closed, 1.0)
         action = pose_step_action(task.mjx_model, data, task.idx, targets[phase], grasp_mat,
-                                  grip, max_dp=max_dp, max_dr=0.3)
+                                  grip, max_dp=max_dps[phase], max_dr=c.max_dr)
         err = jnp.linalg.norm(targets[phase] - s["tcp_pos"])
         rot_err = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
         done = jnp.stack([
-            (err < 0.03) & (rot_err < 0.2),
-            err < 0.004,
-            t >= 4,
-            s["q"] >= (PULL_FRACTION - 0.03) * travel,
+            (err < c.pre_grasp_tol[0]) & (rot_err < c.pre_grasp_tol[1]),
+            err < c.approach_tol,
+            t >= c.close_steps - 1,
+            s["q"] >= (c.pull_fraction - 0.03) * travel,
             jnp.array(False),
         ])[phase]
-        limit = jnp.asarray([lim[0] for lim in PHASE_LIMITS])[phase]
-        advance = (done | (t >= limit)) & (phase < 4)
-        new = {"phase": jnp.where(advance, phase + 1, phase),
-               "t": jnp.where(advance, 0, t + 1).astype(jnp.int32)}
+        advance = (done | (t >= limits[phase])) & (phase < 4)
+        slipped = (phase == 3) & (jnp.linalg.norm(s["handle_pos"] - s["tcp_pos"]) > c.slip_dist)
+        new_phase = jnp.where(slipped, 0, jnp.where(advance, phase + 1, phase))
+        new = {"phase": new_phase.astype(jnp.int32),
+               "t": jnp.where(advance | slipped, 0, t + 1).astype(jnp.int32)}
         return action, new
 
     return Oracle(init, act)
