@@ -142,7 +142,8 @@ def rzjax_rows(bench: Bench, models, batches, dtypes):
                                                                    cfg.image_size, 3))
                 px = px.at[:n_ref].set(ref_px) if batch >= n_ref else px
                 for kw in variants if batch == max(batches) else variants[:1]:
-                    attn = resolve_attention(kw.get("attention", "auto"), jdt[dtype])
+                    attn = resolve_attention(kw.get("attention", "auto"), jdt[dtype],
+                                             cfg.grid**2 + 1)
                     variant = f"{'unrolled' if kw.get('unroll') else 'scan'}/{attn}"
                     variant += " (default)" if not kw else ""
                     if kw and variant.split(" ")[0] in {

@@ -48,7 +48,8 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     g.add_argument("--vlmrm-alpha", type=float, default=0.5)
     g.add_argument("--clip-dtype", default="auto", choices=CLIP_DTYPES)
     g.add_argument("--clip-attention", default="auto", choices=CLIP_ATTENTION,
-                   help="CLIP attention kernel (auto: cuDNN on GPU in bf16, else XLA)")
+                   help="CLIP attention kernel (auto: the fused Pallas kernel on GPU in bf16 "
+                        "up to 256 tokens, cuDNN beyond, else XLA)")
     g.add_argument("--chunk-size", type=int, default=None,
                    help="render+embed at most this many envs at once")
     q = p.add_argument_group("PPO (defaults from rzjax/ppo_config.py)")

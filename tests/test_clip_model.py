@@ -131,10 +131,16 @@ def test_configs_and_labels():
 def test_attention_auto_resolves_per_backend():
     from rzjax.clip.layers import resolve_attention
 
-    expected = "cudnn" if jax.default_backend() == "gpu" else "xla"
-    assert resolve_attention("auto", jnp.bfloat16) == expected
-    assert resolve_attention("auto", jnp.float32) == "xla"
-    assert resolve_attention("xla", jnp.bfloat16) == "xla"
+    gpu = jax.default_backend() == "gpu"
+    assert resolve_attention("auto", jnp.bfloat16, 50) == ("pallas" if gpu else "xla")
+    assert resolve_attention("auto", jnp.bfloat16, 256) == ("pallas" if gpu else "xla")
+    # ViT-L/14 at 224 px has 257 tokens: beyond the fused kernel's on-chip score tile
+    assert resolve_attention("auto", jnp.bfloat16, 257) == ("cudnn" if gpu else "xla")
+    assert resolve_attention("auto", jnp.bfloat16) == ("cudnn" if gpu else "xla")
+    assert resolve_attention("auto", jnp.float32, 50) == "xla"
+    assert resolve_attention("xla", jnp.bfloat16, 50) == "xla"
+    with pytest.raises(ValueError, match="unknown attention impl"):
+        resolve_attention("flash", jnp.bfloat16, 50)
 
 
 @pytest.mark.gpu

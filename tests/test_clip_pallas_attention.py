@@ -106,7 +106,7 @@ def test_bad_inputs_raise():
 def test_wiring_in_the_towers():
     assert "pallas" in ATTENTION_IMPLS
     assert resolve_attention("pallas", jnp.bfloat16) == "pallas"
-    assert resolve_attention("auto", jnp.float32) == "xla"  # auto never picks the kernel
+    assert resolve_attention("auto", jnp.float32, 50) == "xla"  # fp32 never picks the kernel
     config = get_config("tiny")
     params = init_params(config, jax.random.PRNGKey(0))
     pixels = jax.random.normal(jax.random.PRNGKey(1),

@@ -62,29 +62,40 @@ def _attention_xla(q, k, v, causal: bool, dtype):
     )
 
 
-def resolve_attention(impl: str, dtype) -> str:
-    """'auto' -> cuDNN flash attention on GPU for bf16/fp16 (reads [B, T, H, Dh] in place,
-    never materialises the scores), else the XLA einsum/softmax path. 'pallas' (the fused
-    kernel of pallas_attention) is opt-in only until it is measured."""
+# The fused kernel keeps a [T_pad, T_pad] score tile on chip (pallas_attention._MAX_SEQ_PAD).
+PALLAS_MAX_SEQ = 256
+
+
+def resolve_attention(impl: str, dtype, seq_len: int | None = None) -> str:
+    """'auto' -> on GPU in bf16/fp16, the fused Pallas kernel for sequences up to 256 tokens
+    (1.12-1.13x cuDNN on the B/32 tower, H100 and H200) and cuDNN flash attention beyond; the
+    XLA einsum/softmax path otherwise (CPU, fp32)."""
     if impl not in ATTENTION_IMPLS:
         raise ValueError(f"unknown attention impl {impl!r}; valid: {ATTENTION_IMPLS}")
     if impl != "auto":
         return impl
     low_precision = jnp.dtype(dtype) in (jnp.dtype(jnp.bfloat16), jnp.dtype(jnp.float16))
-    return "cudnn" if low_precision and jax.default_backend() == "gpu" else "xla"
+    if not (low_precision and jax.default_backend() == "gpu"):
+        return "xla"
+    return "pallas" if seq_len is not None and seq_len <= PALLAS_MAX_SEQ else "cudnn"
 
 
 def attention(x, blk, heads: int, causal: bool, dtype, impl: str):
     """Multi-head self-attention with one fused QKV projection (q, k, v order as OpenAI)."""
     b, t, w = x.shape
-    chosen = resolve_attention(impl, dtype)
+    chosen = resolve_attention(impl, dtype, t)
     if chosen == "pallas":
         # One bias-free gemm; the kernel adds the bias on load, so the 3W-wide output is read
         # once. Off GPU the kernel runs in Pallas interpret mode (slow, exact) so CPU tests
         # exercise the same code.
         # Lazy import: a Pallas/Triton API change must not break the xla and cudnn paths.
-        from rzjax.clip.pallas_attention import fused_attention
-
+        try:
+            from rzjax.clip.pallas_attention import fused_attention
+        except ImportError as e:
+            if impl == "pallas":
+                raise
+            warnings.warn(f"Pallas attention unavailable ({e}); using cuDNN", stacklevel=2)
+            return attention(x, blk, heads, causal, dtype, "cudnn")
         qkv = dense(x, blk["qkv_w"], None, dtype)
         o = fused_attention(qkv, blk["qkv_b"].astype(qkv.dtype), heads, causal=causal,
                             interpret=jax.default_backend() != "gpu")

@@ -22,12 +22,14 @@ from jax import lax
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as plgpu
 
+from rzjax.clip.layers import PALLAS_MAX_SEQ
+
 # Triton computes pointer offsets in int32; larger inputs would wrap around silently.
 _MAX_ELEMENTS = 2**31 - 1
 # Finite (not -inf) so fully masked rows can never produce NaN through inf - inf.
 _MASK_VALUE = -0.7 * float(jnp.finfo(jnp.float32).max)
 # One program holds a [T_pad, T_pad] fp32 score tile; beyond 256 it cannot fit on chip.
-_MAX_SEQ_PAD = 256
+_MAX_SEQ_PAD = PALLAS_MAX_SEQ
 
 
 def _next_pow2(n: int) -> int:

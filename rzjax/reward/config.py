@@ -35,8 +35,8 @@ class RewardZeroConfig:
         held in between; the paper used 25 (ablation 50); 1 is our default.
       resolution: render size (square) fed to CLIP; None = the CLIP model's input size.
       clip_dtype: CLIP compute dtype; "auto" = bfloat16 on GPU, float32 elsewhere.
-      clip_attention: CLIP attention kernel ("auto" = cuDNN on GPU in bf16, else XLA; "xla",
-        "cudnn", or "pallas", the fused Pallas kernel; see docs/clip.md).
+      clip_attention: CLIP attention kernel ("auto" = on GPU in bf16 the fused Pallas kernel
+        up to 256 tokens and cuDNN beyond, else XLA; or "xla", "cudnn", "pallas"; docs/clip.md).
       chunk_size: render+embed at most this many envs at once (bounds memory); None = all.
     """
 
