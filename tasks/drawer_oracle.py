@@ -27,24 +27,24 @@ __all__ = ["DrawerOracleConfig", "oracle"]
 
 @dataclasses.dataclass(frozen=True)
 class DrawerOracleConfig:
-    """Tuning of the scripted drawer solver (defaults measured in MJX, see the README)."""
+    """Tuning of the scripted drawer solver (defaults: 20/20 seeds in CPU MJX, success ~step 50)."""
 
     tilt: float = 0.9  # rad of the approach axis below the horizontal
     pre_grasp: float = 0.06  # m back from the handle along the approach axis
     # While the TCP is still below the pre-grasp (it rises from under the cabinet), aim this far
     # further out along the slide, fading out over ``staging[1]`` m of height: rising straight
     # in, an open finger pad can catch under the bar and drag the drawer open.
-    staging: tuple[float, float] = (0.06, 0.08)
+    staging: tuple[float, float] = (0.04, 0.06)
     pull_fraction: float = 0.85  # of the travel; beyond 0.75 so the drawer stops past it
     grip_closed: float = -0.5  # gentle squeeze: MJX contacts give way under a -1 command
     pre_grasp_tol: tuple[float, float] = (0.04, 0.25)  # m, rad to leave the pre-grasp
-    approach_tol: float = 0.008  # m
-    close_steps: int = 3
+    approach_tol: float = 0.012  # m
+    close_steps: int = 2
     slip_dist: float = 0.04  # m between TCP and handle that counts as a lost grasp
     max_dr: float = 0.3  # rad per step
     # (max steps, max TCP metres per step) of each phase
     phase_limits: tuple[tuple[int, float], ...] = (
-        (40, 0.05), (12, 0.04), (5, 0.01), (45, 0.03), (1000, 0.03))
+        (40, 0.05), (12, 0.04), (5, 0.01), (45, 0.04), (1000, 0.04))
 
     def __post_init__(self):
         if len(self.phase_limits) != 5:

@@ -12,11 +12,14 @@ from task_checks import check_bad_inputs, check_config, rising
 
 from rzjax.tasks import make, panda
 from rzjax.tasks.base import oracle
+from rzjax.tasks.drawer_oracle import DrawerOracleConfig
 from rzjax.tasks.open_drawer import drawer_terms, sample_geometry
 
 ORACLE_SEEDS = (0, 1)
 N_RANDOM, T = 2, 100
 NAN_ACTION_STEP = 5
+# completion-sense keyframes need success well inside the episode (measured ~50-60 in MJX)
+LATEST_FIRST_SUCCESS = 75
 
 
 @pytest.fixture(scope="module")
@@ -152,8 +155,21 @@ def test_oracle_solves_and_signals_rise(rollout):
         succ = traj["success"][i]
         assert succ.max() == 1.0, f"oracle failed on seed {seed}"
         end = int(np.argmax(succ > 0)) + 1
+        assert end <= LATEST_FIRST_SUCCESS, f"seed {seed}: first success at step {end}"
+        assert np.all(succ[end - 1:] == 1.0), f"seed {seed}: success not held to the end"
         prog = np.concatenate([[first["progress"][i]], traj["progress"][i, :end]])
         dense = np.concatenate([[first["dense"][i]], traj["dense"][i, :end]])
         assert rising(prog, frac=0.5), np.round(prog, 2)
         assert rising(dense, frac=0.5), np.round(dense, 2)
         assert dense[-1] == 5.0 and prog[-1] >= 0.75
+
+
+def test_oracle_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="phase_limits"):
+        DrawerOracleConfig(phase_limits=((40, 0.05),))
+    with pytest.raises(ValueError, match="pull_fraction"):
+        DrawerOracleConfig(pull_fraction=0.7)
+    with pytest.raises(ValueError, match="tilt"):
+        DrawerOracleConfig(tilt=2.0)
+    with pytest.raises(ValueError, match="close_steps"):
+        DrawerOracleConfig(close_steps=0)
