@@ -26,8 +26,8 @@ def bench(tmp_path_factory):
     out = tmp_path_factory.mktemp("completion_sense")
     t0 = time.perf_counter()
     handles = {t: default_task_loader(t) for t in TASK_ORDER}
-    # Tasks whose oracle does not (yet) succeed are dropped and listed in res.missing_tasks;
-    # test_every_paper_task_succeeds below keeps that visible.
+    # A task whose oracle stops succeeding is dropped and listed in res.missing_tasks, so the
+    # other tests still run; test_every_paper_task_succeeds below then fails and names it.
     cfg = BenchConfig(
         tasks=tuple(handles), seeds=2, n_boot=200, latency_repeats=2, skip_failed_tasks=True
     )
@@ -78,10 +78,6 @@ def test_keyframe_progress_near_nominal_stages(bench):
         assert a.seed != b.seed and not np.array_equal(a.frames[0], b.frames[0])
 
 
-@pytest.mark.xfail(
-    reason="open_drawer's oracle succeeds late (~step 86 of 100) and not on every seed "
-           "(issue 4/6); res.missing_tasks names the task", strict=False
-)
 def test_every_paper_task_succeeds(bench):
     res, _, _ = bench
     assert not res.missing_tasks, res.missing_tasks
