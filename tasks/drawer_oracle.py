@@ -10,8 +10,9 @@ that pd_joint_delta_pos allows) with the other roll; tilted ~50 degrees the rest
 pitches, so the pre-grasp is reached in ~25 steps. The pull is then joint-speed bound too (joint 2
 swings ~1 rad), and success needs the drawer slowed to 0.1 m/s, so the pull overshoots the 75 %
 threshold and decelerates into it (in MJX the grip creeps and the drawer settles at ~0.81 of the
-travel, so the pull phase usually ends on its step limit; hold is the same target). A slipped grasp (handle away from the TCP while pulling)
-reopens the gripper and starts over from the pre-grasp.
+travel, so the pull phase usually ends on its step limit; hold is the same target). A slipped
+grasp (handle away from the TCP while pulling) reopens the gripper and starts over from the
+pre-grasp.
 """
 
 from __future__ import annotations
