@@ -23,7 +23,8 @@ from benchutil import parse_overrides, write_results  # noqa: E402  (bench/ is o
 
 REQUIRED = 0.9
 FIELDS = ["task", "seeds", "oracle_success", "random_success", "mean_first_success_step",
-          "episode_length", "nan_episodes", "compile_s", "run_s", "passed", "device", "note"]
+          "max_first_success_step", "success_at_end", "episode_length", "nan_episodes",
+          "compile_s", "run_s", "passed", "device", "note"]
 
 
 def _parse():
@@ -73,17 +74,32 @@ def evaluate(env, seeds) -> dict:
     succ, nan = jax.block_until_ready(compiled(keys, jnp.asarray(True)))
     run_s = time.perf_counter() - t
     rsucc, _ = compiled(keys, jnp.asarray(False))
-    succ, nan, rsucc = np.asarray(succ), np.asarray(nan), np.asarray(rsucc)
-    once = succ.max(axis=1) > 0
-    first = np.where(once, np.argmax(succ > 0, axis=1), -1)
+    return {**summarise(np.asarray(succ), np.asarray(nan), np.asarray(rsucc), seeds),
+            "compile_s": compile_s, "run_s": run_s}
+
+
+def summarise(succ, nan, rsucc, seeds) -> dict:
+    """Per-seed [S, T] success / nan flags (oracle) and random-policy success -> row fields.
+
+    Steps are indices into the episode's scan (0 = the state after the first action), as in
+    every earlier report. ``success_at_end``: fraction of seeds still successful at the last
+    step (an oracle should hold its success)."""
+    import numpy as np
+
+    succ, nan, rsucc = (np.asarray(a) > 0 for a in (succ, nan, rsucc))
+    if succ.ndim != 2 or succ.shape != nan.shape or succ.shape[0] != len(seeds):
+        raise ValueError(f"expected [seeds, steps] flags for {len(seeds)} seeds; got success "
+                         f"{succ.shape}, nan {nan.shape}")
+    once = succ.any(axis=1)
+    first = np.argmax(succ, axis=1)
     return {
         "oracle_success": float(once.mean()),
-        "random_success": float((rsucc.max(axis=1) > 0).mean()),
+        "random_success": float(rsucc.any(axis=1).mean()),
         "mean_first_success_step": float(first[once].mean()) if once.any() else float("nan"),
-        "nan_episodes": int((nan.max(axis=1) > 0).sum()),
+        "max_first_success_step": int(first[once].max()) if once.any() else -1,
+        "success_at_end": float(succ[:, -1].mean()),
+        "nan_episodes": int(nan.any(axis=1).sum()),
         "failed_seeds": [int(s) for s, ok in zip(seeds, once, strict=True) if not ok],
-        "compile_s": compile_s,
-        "run_s": run_s,
     }
 
 
@@ -132,8 +148,10 @@ def _fmt(r: dict) -> str:
     if "oracle_success" not in r:
         return f"{r['task']:<14} failed: {r['note']}"
     return (f"{r['task']:<14} oracle {r['oracle_success']:6.1%}  random {r['random_success']:6.1%}"
-            f"  ({r['seeds']} seeds, first success step {r['mean_first_success_step']:.1f}/"
-            f"{r['episode_length']}, nan {r['nan_episodes']}, compile {r['compile_s']:.0f}s)"
+            f"  ({r['seeds']} seeds, first success step {r['mean_first_success_step']:.1f} mean, "
+            f"{r['max_first_success_step']} latest, of {r['episode_length']}; success held to "
+            f"the end {r['success_at_end']:.0%}; nan {r['nan_episodes']}, "
+            f"compile {r['compile_s']:.0f}s)"
             f"  {'PASS' if r['passed'] else 'FAIL'}  {r['note']}")
 
 
