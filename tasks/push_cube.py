@@ -49,9 +49,9 @@ WHITE = (1.0, 1.0, 1.0, 1.0)
 DENSITY = 1000.0
 PUSH_Z = 0.022  # TCP height while pushing: pads span z in [0.013, 0.031], below tipping height
 PUSH_GRIPPER = -0.2  # fingers at 0.01 m: the two pads touch the cube face near both edges
-# Push phase: TCP step limit (m) and drive-lag gain (with 1 the joints cover ~half a step
-# and the push is time-limited: 1/16 CPU-MJX seeds reached every 10 % completion stage within
-# 50 steps, with 2 10/16; the rest run into the arm's reach at the far goals).
+# Push phase: TCP step limit (m) and drive-lag gain. With gain 1 the joints cover ~half a step
+# and the push is time-limited (1/16 CPU-MJX seeds reached every 10 % completion stage within
+# 50 steps); with gain 2, 10/16 do, and the rest run into the arm's reach at the far goals.
 PUSH_MAX_DP = 0.015
 PUSH_GAIN = 2.0
 
@@ -227,9 +227,9 @@ class PushCube(PandaTask):
             )
             close = jnp.linalg.norm(targets[phase] - tcp) < jnp.array([0.02, 0.008, 0.0])[phase]
             phase = jnp.minimum(phase + close.astype(jnp.int32), 2)
-            max_dp = jnp.where(phase == 2, PUSH_MAX_DP, 0.05)
-            # no overshoot while lowering next to the table and cube
-            gain = jnp.where(phase == 0, 2.0, jnp.where(phase == 2, PUSH_GAIN, 1.0))
+            max_dp = jnp.array([0.05, 0.05, PUSH_MAX_DP])[phase]
+            # gain 1 while lowering: no overshoot next to the table and cube
+            gain = jnp.array([2.0, 1.0, PUSH_GAIN])[phase]
             action = move_action(
                 self, data, targets[phase], 0.0, PUSH_GRIPPER, max_dp=max_dp, gain=gain
             )
