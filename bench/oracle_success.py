@@ -19,6 +19,7 @@ import sys
 import time
 import traceback
 
+import numpy as np
 from benchutil import parse_overrides, write_results  # noqa: E402  (bench/ is on sys.path)
 
 REQUIRED = 0.9
@@ -44,7 +45,6 @@ def evaluate(env, seeds) -> dict:
     """Oracle and random-policy success of ``env`` on integer ``seeds`` (one compilation)."""
     import jax
     import jax.numpy as jnp
-    import numpy as np
 
     from rzjax.tasks.base import oracle
 
@@ -74,7 +74,7 @@ def evaluate(env, seeds) -> dict:
     succ, nan = jax.block_until_ready(compiled(keys, jnp.asarray(True)))
     run_s = time.perf_counter() - t
     rsucc, _ = compiled(keys, jnp.asarray(False))
-    return {**summarise(np.asarray(succ), np.asarray(nan), np.asarray(rsucc), seeds),
+    return {**summarise(succ, nan, rsucc, seeds),
             "compile_s": compile_s, "run_s": run_s}
 
 
@@ -84,8 +84,6 @@ def summarise(succ, nan, rsucc, seeds) -> dict:
     Steps are indices into the episode's scan (0 = the state after the first action), as in
     every earlier report. ``success_at_end``: fraction of seeds still successful at the last
     step (an oracle should hold its success)."""
-    import numpy as np
-
     succ, nan, rsucc = (np.asarray(a) > 0 for a in (succ, nan, rsucc))
     if succ.ndim != 2 or succ.shape != nan.shape or succ.shape[0] != len(seeds):
         raise ValueError(f"expected [seeds, steps] flags for {len(seeds)} seeds; got success "
