@@ -49,6 +49,9 @@ def _parse():
     ap.add_argument("--variants", default="base",
                     help="';'-separated override sets 'k=v,k=v' ('base' = task defaults)")
     ap.add_argument("--skip-cpu", action="store_true", help="skip the MuJoCo CPU baseline")
+    ap.add_argument("--compile-only", action="store_true",
+                    help="only compile every row (fills JAX_COMPILATION_CACHE_DIR so parallel "
+                         "per-task warm-up runs cut a timed run's compile time)")
     ap.add_argument("--out", default="results/env_throughput")
     return ap.parse_args()
 
@@ -101,7 +104,8 @@ def _cpu_controller(env):
     return lambda d, a: lo + (hi - lo) * (np.resize(a, len(lo)) + 1) / 2
 
 
-def mjx_row(env, n: int, steps: int, repeats: int) -> tuple[float, float, float]:
+def mjx_row(env, n: int, steps: int, repeats: int,
+            compile_only: bool = False) -> tuple[float, float, float]:
     """(env-steps/s, compile s, best run s) of a scan of ``steps`` batched random steps."""
     import jax
     import jax.numpy as jnp
@@ -123,6 +127,8 @@ def mjx_row(env, n: int, steps: int, repeats: int) -> tuple[float, float, float]
     t = time.perf_counter()
     fn = jax.jit(rollout).lower(state, jax.random.PRNGKey(1)).compile()
     compile_s = time.perf_counter() - t
+    if compile_only:
+        return float("nan"), compile_s, float("nan")
     best = float("inf")
     rng = jax.random.PRNGKey(2)
     out = fn(state, rng)  # warm-up
@@ -162,6 +168,11 @@ def main() -> int:
                 skipped[key] = f"{type(exc).__name__}: {exc}"
                 print(f"[skip] {key}: {skipped[key]}", file=sys.stderr)
                 continue
+            if args.compile_only:
+                for n in envs:
+                    comp = mjx_row(env, n, args.steps, args.repeats, compile_only=True)[1]
+                    print(f"compiled {key} x {n} envs in {comp:.1f} s", flush=True)
+                continue
             cpu = float("nan") if args.skip_cpu else cpu_baseline(env, args.cpu_steps)
             for n in envs:
                 row = {"task": name, "variant": label, "num_envs": n, "steps": args.steps,
@@ -185,6 +196,8 @@ def main() -> int:
                 rows.append(row)
                 print(_fmt(row), flush=True)
                 _write(args.out, rows, skipped, device)  # keep finished rows if cut short
+    if args.compile_only:
+        return 0
     _write(args.out, rows, skipped, device)
     print(_table(rows, skipped))
     return 0
@@ -213,7 +226,10 @@ def _write(out: str, rows, skipped, device: str) -> None:
     write_results(out, FIELDS, rows, {
         "device": device, "host": platform.node(), "python": sys.version.split()[0],
         "baseline": "MuJoCo C mj_step, one CPU core, same model and controller",
-        "xla_flags": os.environ.get("XLA_FLAGS", ""), "skipped": skipped})
+        "xla_flags": os.environ.get("XLA_FLAGS", ""), "skipped": skipped,
+        "compile_s": "lower + compile; a cache load when JAX_COMPILATION_CACHE_DIR was warmed "
+                     "by --compile-only runs",
+        "compilation_cache": os.environ.get("JAX_COMPILATION_CACHE_DIR")})
 
 
 if __name__ == "__main__":

@@ -90,7 +90,7 @@ def _peak_device_mb():
     return None if peak is None else peak / 2**20
 
 
-def _bench_rzjax(scene, batch, camera, res, options, min_time):
+def _bench_rzjax(scene, batch, camera, res, options, min_time, compile_only=False):
     """(frames/s, ms per batch, compile s, XLA temp MB, last frames) for one configuration."""
     import jax
 
@@ -105,6 +105,8 @@ def _bench_rzjax(scene, batch, camera, res, options, min_time):
     compile_s = time.perf_counter() - t0
     mem = compiled.memory_analysis()
     temp_mb = None if mem is None else (mem.temp_size_in_bytes + mem.output_size_in_bytes) / 2**20
+    if compile_only:
+        return float("nan"), float("nan"), compile_s, temp_mb, None
     frames = jax.block_until_ready(compiled(scene, data))
     n, t0 = 0, time.perf_counter()
     while True:
@@ -158,6 +160,9 @@ def main(argv=None):
     p.add_argument("--no-shadows", action="store_true", help="RenderOptions(shadows=False)")
     p.add_argument("--no-extra", action="store_true", help="skip the shadows-off extra row")
     p.add_argument("--save-frames", action="store_true", help="write docs/frames/<scene>.png")
+    p.add_argument("--compile-only", action="store_true",
+                   help="only compile every configuration (fills JAX_COMPILATION_CACHE_DIR so "
+                        "parallel per-scene warm-up runs cut a timed run's compile time)")
     p.add_argument("--out", default=str(ROOT / "results" / "render_throughput"))
     args = p.parse_args(argv)
 
@@ -206,6 +211,10 @@ def main(argv=None):
             if time.perf_counter() - t_start > budget:
                 rows.append({**row, "note": "skipped: time budget"})
                 continue
+            if args.compile_only:
+                comp = _bench_rzjax(scene, _tile(stacked, n_env), camera, res, opts, 0, True)[2]
+                print(f"compiled {name} {res}px x {n_env} envs in {comp:.1f} s", flush=True)
+                continue
             if (name, res) not in mj_cache:
                 mj_cache[name, res] = _bench_mujoco(model, datas, camera, res, mj_frames)
             mj_fps, mj_note, mj_first = mj_cache[name, res]
@@ -235,6 +244,8 @@ def main(argv=None):
                 if mj_first is not None:
                     Image.fromarray(mj_first).save(frames_dir / f"{name}_mujoco.png")
             print(_fmt(rows[-1]), flush=True)
+    if args.compile_only:
+        return
     rows.sort(key=lambda r: (names.index(r["scene"]), -r["resolution"], r["envs"], r["shadows"]))
 
     out = pathlib.Path(args.out)
@@ -249,6 +260,9 @@ def main(argv=None):
                 peak_device_mb="process peak so far (cumulative, jax memory_stats)",
                 xla_working_set_mb="compiled.memory_analysis(): temp + output of the config",
                 mujoco="mujoco.Renderer, one context: update_scene + render + read-back",
+                compile_s="lower + compile; a cache load when JAX_COMPILATION_CACHE_DIR was "
+                          "warmed by --compile-only runs",
+                compilation_cache=os.environ.get("JAX_COMPILATION_CACHE_DIR"),
                 )  # fmt: skip
     (out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     print("\n" + _table(rows))

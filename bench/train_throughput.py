@@ -56,6 +56,9 @@ def _parse():
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--oracle-steps", type=int, default=None, help="default: task PPO default")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--oracle-groups", default="dense,dense+oracle",
+                    help="groups to train (the plot uses every group found under --out); "
+                         "'' = plot only")
     ap.add_argument("--out", default="results/train_throughput")
     return ap.parse_args()
 
@@ -120,8 +123,13 @@ def throughput(args) -> list[dict]:
 
 
 def oracle_compare(args) -> dict:
-    """Part 2: dense vs dense + oracle-progress shaping over seeds, one plot."""
+    """Part 2: dense vs dense + oracle-progress shaping over seeds, one plot.
+
+    Runs the groups named by ``--oracle-groups`` (separate processes can each run one group
+    into the same ``--out``), then plots every group found on disk.
+    """
     from rzjax import plots
+    from rzjax.logging_utils import read_csv
     from rzjax.ppo_config import ppo_config
     from rzjax.reward import RewardZeroConfig
     from rzjax.train import train_one
@@ -134,17 +142,34 @@ def oracle_compare(args) -> dict:
         over["num_timesteps"] = args.oracle_steps
     ppo = ppo_config(task, **over)
     rz = RewardZeroConfig(potential="oracle")
-    groups: dict[str, list] = {"dense": [], "dense+oracle": []}
-    finals: dict[str, list] = {"dense": [], "dense+oracle": []}
-    for mode, key in (("dense", "dense"), ("dense+zero", "dense+oracle")):
+    groups = {"dense": "dense", "dense+oracle": "dense+zero"}  # plot label -> reward mode
+    wanted = [g for g in args.oracle_groups.split(",") if g]
+    if unknown := set(wanted) - set(groups):
+        raise SystemExit(f"unknown --oracle-groups {sorted(unknown)}; valid: {list(groups)}")
+
+    def run_dir(key, seed):
+        return os.path.join(args.out, "oracle", f"{task}_{key}_seed{seed}")
+
+    for key in wanted:
         for seed in args.seeds:
-            run_dir = os.path.join(args.out, "oracle", f"{task}_{key}_seed{seed}")
-            res = train_one(task, mode, ppo, rz, None, seed, run_dir,
-                            label="oracle progress (ground truth, not CLIP)",
-                            final_eval_envs=8 if args.quick else 64, show_progress=False)
-            groups[key].append(res["rows"])
-            finals[key].append(res["final"])
-    path = plots.plot_compare(groups, os.path.join(args.out, "oracle_compare.png"),
+            train_one(task, groups[key], ppo, rz, None, seed, run_dir(key, seed),
+                      label="oracle progress (ground truth, not CLIP)",
+                      final_eval_envs=8 if args.quick else 64, show_progress=False)
+    curves, finals = {}, {}
+    for key in groups:
+        done = [s for s in args.seeds
+                if os.path.exists(os.path.join(run_dir(key, s), "final.json"))]
+        if not done:
+            print(f"oracle comparison: no finished {key} runs under {args.out}/oracle")
+            continue
+        curves[key] = [read_csv(os.path.join(run_dir(key, s), "metrics.csv")) for s in done]
+        finals[key] = []
+        for s in done:
+            with open(os.path.join(run_dir(key, s), "final.json")) as f:
+                finals[key].append(json.load(f))
+    if len(curves) < len(groups):
+        return {}
+    path = plots.plot_compare(curves, os.path.join(args.out, "oracle_compare.png"),
                               f"{task}: dense vs dense + oracle-shaped Reward-Zero "
                               f"({len(args.seeds)} seeds, {_device()})")
     summary = {k: {m: [f[m] for f in v] for m in ("success_once", "success_at_end", "return")}
