@@ -52,7 +52,7 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.tasks import panda, scene
+from rzjax.tasks import panda, panda_model, scene
 from rzjax.tasks.base import MjxTask, TaskConfig
 from rzjax.tasks.panda_task import delta_pos_step, observed_state
 from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, add_capsule_pads, stiffen_panda
@@ -157,7 +157,7 @@ class OpenDrawer(MjxTask):
         c: OpenDrawerConfig = self._config
         lay = drawer_layout(c)
         depth, width, height, dz = lay["depth"], lay["width"], lay["height"], lay["drawer_z"]
-        spec = panda.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = panda_model.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
         scene.add_table_scene(spec, table=False)
         box = mujoco.mjtGeom.mjGEOM_BOX
         # MJX (3.17) does not carry a mocap body's pose to its child bodies, so the carcass is

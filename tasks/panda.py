@@ -1,22 +1,7 @@
-"""The Franka Panda of ManiSkill, built from example-robot-data's URDF with MjSpec and cached.
+"""The Franka Panda of ManiSkill: constants and pure-JAX controller helpers.
 
-Model (``panda_v1``):
-
-* Kinematics and inertias are read from ``panda_description/urdf/panda.urdf`` (the same arm
-  as ManiSkill's ``panda_v2.urdf``); the fixed ``link8``/``hand`` joints are folded into one
-  ``panda_hand`` body, a ``tcp`` site sits 0.1034 m along its +z.
-* Visuals are primitives fitted at build time to the package's STL collision meshes (one
-  white capsule per link along the vertices' principal axis, dark-grey rings at the joints, a
-  dark-grey box hand, the URDF's four finger boxes), because MuJoCo cannot read the DAE
-  visuals and the in-graph renderer only ray-casts primitives.
-* Collisions (``ROBOT`` bits of ``tasks.scene``): only a box pad at each finger tip (the URDF's
-  "rubber tip" box, friction 2.0 as ManiSkill's finger material) and a hand capsule. The arm
-  links never collide (ManiSkill's arm meshes rarely touch anything in these tasks).
-* Arm and finger joints get armature 0.1 (MuJoCo stability at 0.01 s steps and working
-  finger contacts; see ``ARM_ARMATURE``, ``FINGER_ARMATURE``).
-* ``gravcomp=1`` on every robot body: ManiSkill disables gravity on the robot links.
-* Position actuators kp 1000, kv 100, force +-100 on the 7 arm joints and on each finger (the
-  two finger actuators receive the same target, as ManiSkill's mimic controller).
+The model itself (example-robot-data URDF -> MjSpec -> cached MJCF; its kinematics, primitive
+visuals, collision pads, armature and actuators) is built by ``rzjax.tasks.panda_model``.
 
 Controller ``pd_joint_delta_pos``: action 8-D in [-1, 1]; arm target = measured qpos + 0.1 a,
 gripper target 0.015 + 0.025 a in [-0.01, 0.04] m for both fingers.
@@ -25,17 +10,11 @@ gripper target 0.015 + 0.025 a in [-0.01, 0.04] m for both fingers.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
-from pathlib import Path
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
-
-from rzjax.tasks import cache
-from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
 
 PANDA_KEY = "panda_v4"
 BASE_POS = (-0.615, 0.0, 0.0)
@@ -65,255 +44,13 @@ __all__ = [
     "BASE_POS",
     "REST_QPOS",
     "PandaIndices",
-    "add_panda",
     "gripper_ctrl",
     "ik_action",
     "joint_delta_ctrl",
-    "new_panda_spec",
-    "panda_mjcf",
     "rest_qpos",
     "sanitize_action",
     "tcp_pose",
 ]
-
-
-# -- building the model (host) ----------------------------------------------------------
-def _read_stl(path: Path) -> np.ndarray:
-    """Vertices (n, 3) of a binary STL file."""
-    raw = path.read_bytes()
-    count = int(np.frombuffer(raw[80:84], np.uint32)[0])
-    if len(raw) != 84 + 50 * count:
-        raise ValueError(f"{path} is not a binary STL file")
-    rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    tris = np.frombuffer(raw[84:], rec, count=count)
-    return np.unique(tris["v"].reshape(-1, 3).astype(np.float64), axis=0)
-
-
-def _rpy_quat(rpy) -> np.ndarray:
-    """URDF roll-pitch-yaw (fixed XYZ) to a MuJoCo wxyz quaternion."""
-    quats = []
-    for angle, axis in zip(rpy, np.eye(3), strict=True):
-        q = np.zeros(4)
-        mujoco.mju_axisAngle2Quat(q, axis, float(angle))
-        quats.append(q)
-    out, tmp = np.zeros(4), np.zeros(4)
-    mujoco.mju_mulQuat(tmp, quats[2], quats[1])  # R = Rz Ry Rx
-    mujoco.mju_mulQuat(out, tmp, quats[0])
-    return out
-
-
-def _floats(text: str | None, default=(0.0, 0.0, 0.0)) -> tuple[float, ...]:
-    return tuple(float(x) for x in text.split()) if text else tuple(default)
-
-
-def _fit_capsule(verts: np.ndarray) -> tuple[np.ndarray, float]:
-    """A capsule (fromto, radius) along the vertices' principal axis covering most of them."""
-    centre = verts.mean(axis=0)
-    rel = verts - centre
-    axis = np.linalg.svd(rel, full_matrices=False)[2][0]
-    t = rel @ axis
-    radial = np.linalg.norm(rel - np.outer(t, axis), axis=1)
-    radius = float(np.quantile(radial, 0.8))
-    lo, hi = t.min() + radius, t.max() - radius
-    if hi < lo:
-        lo = hi = 0.5 * (t.min() + t.max())
-    return np.concatenate([centre + lo * axis, centre + hi * axis]), radius
-
-
-def _urdf_tree(urdf: Path):
-    root = ET.parse(urdf).getroot()
-    links = {ln.get("name"): ln for ln in root.findall("link")}
-    joints = {}
-    for jn in root.findall("joint"):
-        joints[jn.find("child").get("link")] = jn
-    return links, joints
-
-
-def _set_inertial(body, link) -> None:
-    inertial = link.find("inertial")
-    mass = float(inertial.find("mass").get("value"))
-    if mass <= 0:
-        return
-    origin = inertial.find("origin")
-    i = inertial.find("inertia").attrib
-    body.mass = mass
-    body.ipos = _floats(origin.get("xyz") if origin is not None else None)
-    body.fullinertia = [float(i[k]) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")]
-    body.explicitinertial = True
-
-
-def _build_panda_xml() -> str:
-    """Build the Panda MJCF text from example-robot-data (needs the package)."""
-    pkg = cache.example_robot_data_dir() / "panda_description"
-    links, joints = _urdf_tree(pkg / "urdf" / "panda.urdf")
-    meshes = pkg / "meshes" / "collision"
-    spec = mujoco.MjSpec()
-    spec.modelname = "panda"
-    spec.compiler.degree = False
-
-    body = spec.worldbody.add_body(name="panda_link0", gravcomp=1.0)
-    _set_inertial(body, links["panda_link0"])
-    _add_link_visual(body, _read_stl(meshes / "link0.stl"), "panda_link0", ring=False)
-    for i in range(1, 8):
-        name = f"panda_link{i}"
-        jn = joints[name]
-        origin = jn.find("origin")
-        child = body.add_body(
-            name=name,
-            pos=_floats(origin.get("xyz")),
-            quat=_rpy_quat(_floats(origin.get("rpy"))),
-            gravcomp=1.0,
-        )
-        _set_inertial(child, links[name])
-        lim = jn.find("limit")
-        child.add_joint(
-            name=jn.get("name"),
-            type=mujoco.mjtJoint.mjJNT_HINGE,
-            axis=(0.0, 0.0, 1.0),
-            range=(float(lim.get("lower")), float(lim.get("upper"))),
-            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            damping=float(jn.find("dynamics").get("damping")),
-            armature=ARM_ARMATURE,
-        )
-        _add_link_visual(child, _read_stl(meshes / f"link{i}.stl"), name, ring=True)
-        body = child
-
-    # link8 (+0.107 m) and the -pi/4 hand joint are fixed: fold them into the hand body.
-    hand = body.add_body(
-        name="panda_hand",
-        pos=(0.0, 0.0, 0.107),
-        quat=_rpy_quat((0, 0, -math.pi / 4)),
-        gravcomp=1.0,
-    )
-    _set_inertial(hand, links["panda_hand"])
-    hv = _read_stl(meshes / "hand.stl")
-    lo, hi = hv.min(axis=0), hv.max(axis=0)
-    hand.add_geom(
-        name="hand_visual",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=(hi - lo) / 2,
-        pos=(hi + lo) / 2,
-        rgba=DARK,
-        group=2,
-        **VISUAL_BITS,
-    )
-    hand.add_geom(
-        name="hand_capsule",
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        size=(0.03, 0, 0),
-        fromto=(0.0, -0.075, 0.03, 0.0, 0.075, 0.03),
-        group=3,
-        condim=3,
-        friction=(FINGER_FRICTION, 0.005, 0.0001),
-        **HAND_BITS,
-    )
-    hand.add_site(name="tcp", pos=(0.0, 0.0, TCP_OFFSET), size=(0.005, 0, 0), group=4)
-    for side, jname, sign in (("left", FINGER_JOINTS[0], 1.0), ("right", FINGER_JOINTS[1], -1.0)):
-        lname = f"panda_{side}finger"
-        jn = joints[lname]
-        finger = hand.add_body(name=lname, pos=_floats(jn.find("origin").get("xyz")), gravcomp=1.0)
-        _set_inertial(finger, links[lname])
-        lim = jn.find("limit")
-        finger.add_joint(
-            name=jname,
-            type=mujoco.mjtJoint.mjJNT_SLIDE,
-            axis=(0.0, sign, 0.0),
-            range=(float(lim.get("lower")), float(lim.get("upper"))),
-            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            damping=float(jn.find("dynamics").get("damping")),
-            armature=FINGER_ARMATURE,
-        )
-        boxes = links[lname].findall("collision")
-        for k, col in enumerate(boxes):
-            origin = col.find("origin")
-            size = np.asarray(_floats(col.find("geometry/box").get("size"))) / 2
-            kw = {
-                "type": mujoco.mjtGeom.mjGEOM_BOX,
-                "size": size,
-                "pos": _floats(origin.get("xyz")),
-                "quat": _rpy_quat(_floats(origin.get("rpy"))),
-            }
-            finger.add_geom(
-                name=f"{side}_finger_visual{k}", rgba=DARK, group=2, **VISUAL_BITS, **kw
-            )
-            if k == len(boxes) - 1:  # the rubber tip is the grasping pad
-                finger.add_geom(
-                    name=f"{side}_pad",
-                    group=3,
-                    condim=3,
-                    friction=(FINGER_FRICTION, 0.005, 0.0001),
-                    **ROBOT_BITS,
-                    **kw,
-                )
-
-    for jname in JOINTS:
-        act = spec.add_actuator(name=jname.replace("panda_", "act_"), target=jname)
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.set_to_position(kp=KP, kv=KV)
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = (-FORCE_LIMIT, FORCE_LIMIT)
-        if jname in FINGER_JOINTS:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = (GRIPPER_LOW, GRIPPER_HIGH)
-        else:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-    spec.compile()  # validate before caching
-    return spec.to_xml()
-
-
-def _add_link_visual(body, verts: np.ndarray, name: str, ring: bool) -> None:
-    fromto, radius = _fit_capsule(verts)
-    body.add_geom(
-        name=f"{name}_visual",
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        size=(radius, 0, 0),
-        fromto=fromto,
-        rgba=WHITE,
-        group=2,
-        **VISUAL_BITS,
-    )
-    if ring:  # a dark band at the joint axis, the Panda's joint seam
-        near = verts[np.linalg.norm(verts[:, :2], axis=1) < 0.08]
-        r = float(np.quantile(np.linalg.norm(near[:, :2], axis=1), 0.9)) if len(near) else radius
-        body.add_geom(
-            name=f"{name}_ring",
-            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            size=(r + 0.002, 0.012, 0),
-            rgba=DARK,
-            group=2,
-            **VISUAL_BITS,
-        )
-
-
-def panda_mjcf() -> str:
-    """The cached Panda MJCF text (built from example-robot-data on a cache miss)."""
-    return cache.cached_xml(PANDA_KEY, _build_panda_xml)
-
-
-def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
-    """A task spec that starts as the Panda (base at ``pos``) with the tasks' solver options.
-
-    Preferred over ``add_panda``: building on the robot spec keeps the original names
-    without MjSpec's empty-prefix attach warning. ``solver`` goes to ``scene.set_solver``.
-    """
-    from rzjax.tasks.scene import set_solver
-
-    spec = mujoco.MjSpec.from_string(panda_mjcf())
-    spec.modelname = "task"
-    spec.body("panda_link0").pos = tuple(float(x) for x in pos)
-    set_solver(spec, **solver)
-    return spec
-
-
-def add_panda(spec: mujoco.MjSpec, pos=BASE_POS) -> None:
-    """Attach the Panda (bodies, joints, actuators) to ``spec`` with its base at ``pos``."""
-    import warnings
-
-    robot = mujoco.MjSpec.from_string(panda_mjcf())
-    frame = spec.worldbody.add_frame(pos=tuple(float(x) for x in pos))
-    with warnings.catch_warnings():  # names stay unprefixed on purpose; we never re-save it
-        warnings.simplefilter("ignore", UserWarning)
-        spec.attach(robot, frame=frame, prefix="")
 
 
 # -- indices and pure-JAX helpers ---------------------------------------------------------

@@ -51,7 +51,7 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.tasks import panda, scene
+from rzjax.tasks import panda, panda_model, scene
 from rzjax.tasks.base import MjxTask, TaskConfig
 from rzjax.tasks.panda_task import delta_pos_step, observed_state
 
@@ -200,7 +200,7 @@ class PegInsertion(MjxTask):
     # -- model -----------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: PegInsertionConfig = self._config
-        spec = panda.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = panda_model.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
         scene.add_table_scene(spec)
         length, r = c.peg_half_length, c.peg_half_width
         peg = spec.worldbody.add_body(name="peg", pos=(0.0, -0.15, r))

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from rzjax.tasks import grasp, panda, scene
+from rzjax.tasks import grasp, panda, panda_model, scene
 from rzjax.tasks.base import Oracle, TaskConfig
 from rzjax.tasks.panda_task import PandaTask, add_pairs, pair_friction
 
@@ -100,7 +100,7 @@ class StackCube(PandaTask):
     # -- model ---------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: StackCubeConfig = self._config
-        spec = panda.new_panda_spec(
+        spec = panda_model.new_panda_spec(
             sim_dt=c.sim_dt,
             iterations=c.solver_iterations,
             ls_iterations=c.ls_iterations,

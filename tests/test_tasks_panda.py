@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from rzjax.tasks import cache, panda, scene
+from rzjax.tasks import cache, panda, panda_model, scene
 
 LIMITS = [
     (-2.8973, 2.8973),
@@ -28,7 +28,7 @@ LIMITS = [
 
 @pytest.fixture(scope="module")
 def model():
-    spec = panda.new_panda_spec()
+    spec = panda_model.new_panda_spec()
     scene.add_table_scene(spec)
     scene.add_camera(spec, "cam", (0.6, 0.7, 0.6), (0.0, 0.0, 0.35), 1.0)
     return spec.compile()
@@ -72,14 +72,14 @@ def test_rest_pose_tcp_points_down(model):
 
 def test_cache_loads_without_package(tmp_path, monkeypatch):
     monkeypatch.setenv("RZJAX_CACHE_DIR", str(tmp_path))
-    xml = panda.panda_mjcf()
+    xml = panda_model.panda_mjcf()
     assert (tmp_path / "robots" / f"{panda.PANDA_KEY}.xml").is_file()
 
     def missing():
         raise FileNotFoundError("no example-robot-data")
 
     monkeypatch.setattr(cache, "example_robot_data_dir", missing)
-    assert panda.panda_mjcf() == xml  # served from the cache, package not needed
+    assert panda_model.panda_mjcf() == xml  # served from the cache, package not needed
 
 
 def test_controller_maps():
