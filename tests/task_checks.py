@@ -168,3 +168,49 @@ def rising(x: np.ndarray, frac: float = 0.6, tol: float = 1e-3) -> bool:
         return True
     steps = np.diff(x)
     return bool(x[-1] > x[0] + tol and np.mean(steps >= -tol) >= frac)
+
+
+def mixed_rollout(task, keys, n_oracle: int, steps: int, nan_env: int, nan_step: int, *,
+                  split_key: bool = False,
+                  step_metrics=("success", "nan", "dense", "bad_action"),
+                  step_extra=None, first_extra=None) -> tuple[dict, dict]:
+    """One compiled jit(vmap) episode: envs [0, n_oracle) follow the oracle, the rest act
+    randomly, and env ``nan_env`` gets a NaN action at step ``nan_step``.
+
+    Each key is used as the reset key with ``fold_in(key, 1)`` for the actions (the keys of
+    the 100-seed oracle measurement), or split into the two with ``split_key``. Returns numpy
+    ``(first, traj)``: the reset state's obs/reward/progress/metrics (+ ``first_extra(s0)``)
+    and per-step obs/reward/progress, ``step_metrics`` (+ ``step_extra(s)``), each [n, T].
+    """
+    orc = task_oracle(task)
+    n = keys.shape[0]
+
+    def episode(key, use_oracle, bad_env):
+        if split_key:
+            k_reset, k_act = jax.random.split(key)
+        else:
+            k_reset, k_act = key, jax.random.fold_in(key, 1)
+        s0 = task.reset(k_reset)
+
+        def body(carry, k):
+            s, o, t = carry
+            a_orc, o2 = orc.act(o, s)
+            a_rand = jax.random.uniform(k, (task.action_size,), minval=-1.0, maxval=1.0)
+            a = jnp.where(use_oracle, a_orc, a_rand)
+            a = jnp.where(bad_env & (t == nan_step), jnp.nan, a)
+            s = task.step(s, a)
+            out = {"obs": s.obs, "reward": s.reward, "progress": task.progress(s),
+                   **{m: s.metrics[m] for m in step_metrics},
+                   **(step_extra(s) if step_extra else {})}
+            return (s, o2, t + 1), out
+
+        carry = (s0, orc.init(s0), jnp.int32(0))
+        _, traj = jax.lax.scan(body, carry, jax.random.split(k_act, steps))
+        first = {"obs": s0.obs, "reward": s0.reward, "progress": task.progress(s0),
+                 "metrics": s0.metrics, **(first_extra(s0) if first_extra else {})}
+        return first, traj
+
+    use_oracle = jnp.arange(n) < n_oracle
+    bad = jnp.arange(n) == nan_env
+    first, traj = jax.jit(jax.vmap(episode))(keys, use_oracle, bad)
+    return jax.tree.map(np.asarray, first), jax.tree.map(np.asarray, traj)

@@ -8,10 +8,10 @@ import mujoco
 import numpy as np
 import pytest
 from mujoco import mjx
+from task_checks import mixed_rollout
 
 from rzjax.tasks import anymal, make
 from rzjax.tasks.anymal_reach import REWARD_TERMS, camera_sees, sample_goal
-from rzjax.tasks.base import oracle
 
 N_ORACLE, N_RANDOM, T = 3, 3, 200
 NAN_ACTION_STEP = 5  # one random env gets a NaN action here
@@ -25,41 +25,14 @@ def task():
 @pytest.fixture(scope="module")
 def rollout(task):
     """One jit(vmap) episode of T steps: envs 0..2 follow the oracle, 3..5 random actions."""
-    orc = oracle(task)
-
-    def episode(key, use_oracle, nan_env):
-        k_reset, k_act = jax.random.split(key)
-        s0 = task.reset(k_reset)
-
-        def body(carry, k):
-            s, o, t = carry
-            a_orc, o2 = orc.act(o, s)
-            a_rand = jax.random.uniform(k, (task.action_size,), minval=-1.0, maxval=1.0)
-            a = jnp.where(use_oracle, a_orc, a_rand)
-            a = jnp.where(nan_env & (t == NAN_ACTION_STEP), jnp.nan, a)
-            s = task.step(s, a)
-            out = {
-                "obs": s.obs,
-                "reward": s.reward,
-                "done": s.done,
-                "progress": task.progress(s),
-                "qpos": s.pipeline_state.qpos,
-                **{k: s.metrics[k] for k in ("success", "fail", "nan", "dense", "bad_action")},
-                **{k: s.metrics[k] for k in s.metrics if k.startswith("reward/")},
-            }
-            return (s, o2, t + 1), out
-
-        carry = (s0, orc.init(s0), jnp.int32(0))
-        _, traj = jax.lax.scan(body, carry, jax.random.split(k_act, T))
-        first = {"obs": s0.obs, "reward": s0.reward, "progress": task.progress(s0),
-                 "goal": task.goal_xy(s0.pipeline_state), "metrics": s0.metrics}  # fmt: skip
-        return first, traj
-
     keys = jax.random.split(jax.random.PRNGKey(7), N_ORACLE + N_RANDOM)
-    use_oracle = jnp.arange(N_ORACLE + N_RANDOM) < N_ORACLE
-    nan_env = jnp.arange(N_ORACLE + N_RANDOM) == N_ORACLE
-    first, traj = jax.jit(jax.vmap(episode))(keys, use_oracle, nan_env)
-    return keys, jax.tree.map(np.asarray, first), jax.tree.map(np.asarray, traj)
+    first, traj = mixed_rollout(
+        task, keys, N_ORACLE, T, nan_env=N_ORACLE, nan_step=NAN_ACTION_STEP, split_key=True,
+        step_metrics=("success", "fail", "nan", "dense", "bad_action"),
+        step_extra=lambda s: {"done": s.done, "qpos": s.pipeline_state.qpos,
+                              **{k: s.metrics[k] for k in s.metrics if k.startswith("reward/")}},
+        first_extra=lambda s0: {"goal": task.goal_xy(s0.pipeline_state)})
+    return keys, first, traj
 
 
 def _placed_data(task, x, y, z, goal=(2.5, 0.0)):

@@ -8,10 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from task_checks import check_bad_inputs, check_config, rising
+from task_checks import check_bad_inputs, check_config, mixed_rollout, rising
 
 from rzjax.tasks import make, panda
-from rzjax.tasks.base import oracle
 from rzjax.tasks.drawer_oracle import DrawerOracleConfig
 from rzjax.tasks.open_drawer import drawer_terms, sample_geometry
 
@@ -30,36 +29,13 @@ def task():
 @pytest.fixture(scope="module")
 def rollout(task):
     """One jit(vmap) episode: the oracle on ORACLE_SEEDS, then random-action envs."""
-    orc = oracle(task)
-    n = len(ORACLE_SEEDS) + N_RANDOM
-
-    def episode(key, use_oracle, nan_env):
-        s0 = task.reset(key)  # the oracle seeds are the keys the 100-seed measurement used
-        k_act = jax.random.fold_in(key, 1)
-
-        def body(carry, k):
-            s, o, t = carry
-            a_orc, o2 = orc.act(o, s)
-            a_rand = jax.random.uniform(k, (task.action_size,), minval=-1.0, maxval=1.0)
-            a = jnp.where(use_oracle, a_orc, a_rand)
-            a = jnp.where(nan_env & (t == NAN_ACTION_STEP), jnp.nan, a)
-            s = task.step(s, a)
-            out = {"obs": s.obs, "reward": s.reward, "progress": task.progress(s),
-                   **{k: s.metrics[k] for k in ("success", "nan", "dense", "bad_action")}}
-            return (s, o2, t + 1), out
-
-        _, traj = jax.lax.scan(body, (s0, orc.init(s0), jnp.int32(0)), jax.random.split(k_act, T))
-        first = {"obs": s0.obs, "progress": task.progress(s0), "dense": s0.metrics["dense"],
-                 "metrics": s0.metrics,
-                 "cabinet": s0.pipeline_state.qpos[task.cab_qpos:task.cab_qpos + 3]}
-        return first, traj
-
     keys = jnp.stack([jax.random.PRNGKey(s) for s in ORACLE_SEEDS]
                      + [jax.random.PRNGKey(100 + i) for i in range(N_RANDOM)])
-    use_oracle = jnp.arange(n) < len(ORACLE_SEEDS)
-    nan_env = jnp.arange(n) == n - 1
-    first, traj = jax.jit(jax.vmap(episode))(keys, use_oracle, nan_env)
-    return jax.tree.map(np.asarray, first), jax.tree.map(np.asarray, traj)
+    return mixed_rollout(
+        task, keys, len(ORACLE_SEEDS), T, nan_env=len(keys) - 1, nan_step=NAN_ACTION_STEP,
+        first_extra=lambda s0: {
+            "dense": s0.metrics["dense"],
+            "cabinet": s0.pipeline_state.qpos[task.cab_qpos:task.cab_qpos + 3]})
 
 
 def test_spaces_and_constants(task):
