@@ -51,7 +51,7 @@ from rzjax.tasks.panda import (
 )
 from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
 
-__all__ = ["add_panda", "new_panda_spec", "panda_mjcf"]
+__all__ = ["new_panda_spec", "panda_mjcf"]
 
 
 def _read_stl(path: Path) -> np.ndarray:
@@ -269,8 +269,8 @@ def panda_mjcf() -> str:
 def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
     """A task spec that starts as the Panda (base at ``pos``) with the tasks' solver options.
 
-    Preferred over ``add_panda``: building on the robot spec keeps the original names
-    without MjSpec's empty-prefix attach warning. ``solver`` goes to ``scene.set_solver``.
+    Building on the robot spec (rather than attaching it to a scene spec) keeps the original
+    names without MjSpec's empty-prefix attach warning. ``solver`` goes to ``scene.set_solver``.
     """
     from rzjax.tasks.scene import set_solver
 
@@ -279,14 +279,3 @@ def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
     spec.body("panda_link0").pos = tuple(float(x) for x in pos)
     set_solver(spec, **solver)
     return spec
-
-
-def add_panda(spec: mujoco.MjSpec, pos=BASE_POS) -> None:
-    """Attach the Panda (bodies, joints, actuators) to ``spec`` with its base at ``pos``."""
-    import warnings
-
-    robot = mujoco.MjSpec.from_string(panda_mjcf())
-    frame = spec.worldbody.add_frame(pos=tuple(float(x) for x in pos))
-    with warnings.catch_warnings():  # names stay unprefixed on purpose; we never re-save it
-        warnings.simplefilter("ignore", UserWarning)
-        spec.attach(robot, frame=frame, prefix="")
