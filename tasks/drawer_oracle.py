@@ -29,7 +29,7 @@ __all__ = ["DrawerOracleConfig", "oracle"]
 
 @dataclasses.dataclass(frozen=True)
 class DrawerOracleConfig:
-    """Tuning of the scripted drawer solver (defaults: 40/40 seeds in CPU MJX, success ~step 50)."""
+    """Tuning of the scripted drawer solver (defaults: 100/100 seeds in CPU MJX, success ~50)."""
 
     tilt: float = 0.9  # rad of the approach axis below the horizontal
     pre_grasp: float = 0.06  # m back from the handle along the approach axis
