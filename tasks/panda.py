@@ -16,28 +16,16 @@ import jax
 import jax.numpy as jnp
 import mujoco
 
-PANDA_KEY = "panda_v4"
 BASE_POS = (-0.615, 0.0, 0.0)
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 JOINTS = ARM_JOINTS + FINGER_JOINTS
 REST_QPOS = (0.0, math.pi / 8, 0.0, -5 * math.pi / 8, 0.0, 3 * math.pi / 4, math.pi / 4, 0.04, 0.04)
 TCP_OFFSET = 0.1034
-KP, KV, FORCE_LIMIT = 1000.0, 100.0, 100.0
 ARM_DELTA = 0.1  # rad per control step at |a| = 1.
 GRIPPER_LOW, GRIPPER_HIGH = -0.01, 0.04
 FINGER_FRICTION = 2.0
-# Rotor inertia on the arm joints (Menagerie's Panda value). PhysX's reduced-coordinate drives
-# stay stable without it, but MuJoCo's force-limited kp=1000 drive on the light wrist joints
-# oscillates at 0.01 s steps (the clamp removes the implicit damping) without it.
-ARM_ARMATURE = 0.1
-# Finger armature: with the 15 g fingers, kv = 100 and implicitfast, the constraint solver sees
-# the (explicit) damping force as already stopping the finger and applies no contact force.
-FINGER_ARMATURE = 0.1
 ACTION_SIZE = 8
-
-WHITE = (0.93, 0.93, 0.93, 1.0)
-DARK = (0.22, 0.22, 0.24, 1.0)
 
 __all__ = [
     "ACTION_SIZE",

@@ -33,25 +33,30 @@ import numpy as np
 
 from rzjax.tasks import cache
 from rzjax.tasks.panda import (
-    ARM_ARMATURE,
     BASE_POS,
-    DARK,
-    FINGER_ARMATURE,
     FINGER_FRICTION,
     FINGER_JOINTS,
-    FORCE_LIMIT,
     GRIPPER_HIGH,
     GRIPPER_LOW,
     JOINTS,
-    KP,
-    KV,
-    PANDA_KEY,
     TCP_OFFSET,
-    WHITE,
 )
 from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
 
 __all__ = ["new_panda_spec", "panda_mjcf"]
+
+PANDA_KEY = "panda_v4"  # cache key of the built MJCF: bump when the build changes
+KP, KV, FORCE_LIMIT = 1000.0, 100.0, 100.0
+# Rotor inertia on the arm joints (Menagerie's Panda value). PhysX's reduced-coordinate drives
+# stay stable without it, but MuJoCo's force-limited kp=1000 drive on the light wrist joints
+# oscillates at 0.01 s steps (the clamp removes the implicit damping) without it.
+ARM_ARMATURE = 0.1
+# Finger armature: with the 15 g fingers, kv = 100 and implicitfast, the constraint solver sees
+# the (explicit) damping force as already stopping the finger and applies no contact force.
+FINGER_ARMATURE = 0.1
+
+WHITE = (0.93, 0.93, 0.93, 1.0)
+DARK = (0.22, 0.22, 0.24, 1.0)
 
 
 def _read_stl(path: Path) -> np.ndarray:

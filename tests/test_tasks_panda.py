@@ -73,7 +73,7 @@ def test_rest_pose_tcp_points_down(model):
 def test_cache_loads_without_package(tmp_path, monkeypatch):
     monkeypatch.setenv("RZJAX_CACHE_DIR", str(tmp_path))
     xml = panda_model.panda_mjcf()
-    assert (tmp_path / "robots" / f"{panda.PANDA_KEY}.xml").is_file()
+    assert (tmp_path / "robots" / f"{panda_model.PANDA_KEY}.xml").is_file()
 
     def missing():
         raise FileNotFoundError("no example-robot-data")
