@@ -208,12 +208,12 @@ def main(argv=None):
             row = dict(scene=name, camera=camera, geoms=scene.n_geoms,
                        triangles=scene.n_triangles, resolution=res, envs=n_env,
                        shadows=opts.shadows, device=device)  # fmt: skip
-            if time.perf_counter() - t_start > budget:
-                rows.append({**row, "note": "skipped: time budget"})
-                continue
-            if args.compile_only:
+            if args.compile_only:  # every configuration: the time budget is for timed runs
                 comp = _bench_rzjax(scene, _tile(stacked, n_env), camera, res, opts, 0, True)[2]
                 print(f"compiled {name} {res}px x {n_env} envs in {comp:.1f} s", flush=True)
+                continue
+            if time.perf_counter() - t_start > budget:
+                rows.append({**row, "note": "skipped: time budget"})
                 continue
             if (name, res) not in mj_cache:
                 mj_cache[name, res] = _bench_mujoco(model, datas, camera, res, mj_frames)

@@ -171,7 +171,7 @@ def oracle_compare(args) -> dict:
         return {}
     path = plots.plot_compare(curves, os.path.join(args.out, "oracle_compare.png"),
                               f"{task}: dense vs dense + oracle-shaped Reward-Zero "
-                              f"({len(args.seeds)} seeds, {_device()})")
+                              f"({max(map(len, curves.values()))} seeds, {_device()})")
     summary = {k: {m: [f[m] for f in v] for m in ("success_once", "success_at_end", "return")}
                for k, v in finals.items()}
     with open(os.path.join(args.out, "oracle_summary.json"), "w") as f:
