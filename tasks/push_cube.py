@@ -25,7 +25,9 @@ cones 4 iterations let the light cube's box-box contacts blow up in ~5% of pushe
 cones also need 3 instead of 4 rows per contact). Explicit contact
 pairs only (pads-cube, hand-cube, cube-table, pads-table) with PhysX's averaged friction
 (pads-cube 1.15, cube-table 0.3); the arm links never collide; the table collides as the
-plane z = 0.
+plane z = 0. Option for speed: ``sim_dt=1/60, solver_iterations=6`` (3 substeps) kept the
+oracle at 100/100 seeds in CPU MJX; at 4 iterations that step launches the cube off the pads
+in ~5 % of pushes (README, "Physics").
 """
 
 from __future__ import annotations
