@@ -52,6 +52,7 @@ def _parse():
     ap.add_argument("--clip-attention", default="auto",
                     help="CLIP attention kernel: auto, xla, cudnn or pallas")
     ap.add_argument("--chunk-size", type=int, default=None, help="render+embed chunk (memory)")
+    ap.add_argument("--no-shadows", action="store_true", help="reward frames without shadows")
     ap.add_argument("--skip-oracle", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--oracle-steps", type=int, default=None, help="default: task PPO default")
@@ -97,10 +98,12 @@ def throughput(args) -> list[dict]:
         wrap = None
         if mode != "dense":
             cfg = RewardZeroConfig(interval=interval, resolution=args.resolution,
-                                   chunk_size=args.chunk_size, clip_attention=args.clip_attention)
+                                   chunk_size=args.chunk_size, clip_attention=args.clip_attention,
+                                   shadows=not args.no_shadows)
             wrap = make_wrap_env_fn(env, clip=clip, config=cfg)
         row = {"row": name, "reward": mode, "interval": interval or "",
                "reward_model": (f"{label}, attention {args.clip_attention}"
+                                f"{', no shadows' if args.no_shadows else ''}"
                                 if mode != "dense" else "none"),
                "resolution": args.resolution if mode != "dense" else "",
                "num_envs": ppo.num_envs, "device": _device(), "note": ""}

@@ -42,6 +42,8 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     g.add_argument("--r-base", default="difference", choices=["difference", "potential"])
     g.add_argument("--resolution", type=int, default=None,
                    help="render size fed to CLIP (default: the model's input size)")
+    g.add_argument("--no-shadows", action="store_true",
+                   help="render the reward's frames without shadows (~1.5x faster rendering)")
     g.add_argument("--goal", action="append", default=[],
                    help="goal sentence (repeat for a prompt ensemble; default: the task's)")
     g.add_argument("--baseline-prompt", action="append", default=[], help="VLM-RM baseline")
@@ -107,6 +109,7 @@ def configs_from_args(
         resolution=args.resolution, baseline_prompts=tuple(args.baseline_prompt),
         vlmrm_alpha=args.vlmrm_alpha, clip_dtype=args.clip_dtype,
         clip_attention=args.clip_attention, chunk_size=args.chunk_size,
+        shadows=not args.no_shadows,
         mode="zero" if args.reward == "zero" else "dense+zero",
     )
     return ppo, rz

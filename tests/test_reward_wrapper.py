@@ -202,3 +202,44 @@ def test_prompt_ensemble_and_chunking(toy):
         jax.eval_shape(bad.reset, keys)
 
 
+
+
+_SHADOW_XML = """
+<mujoco>
+  <worldbody>
+    <light pos="0 0 2" dir="0 0 -1" castshadow="true"/>
+    <geom type="plane" size="1 1 0.1" rgba="0.8 0.8 0.8 1"/>
+    <body pos="0 0 0.3"><freejoint/><geom type="sphere" size="0.1" rgba="1 0 0 1"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_shadows_option_reaches_the_renderer():
+    import mujoco
+    from mujoco import mjx
+
+    from rzjax import render as rzr
+    from rzjax.reward.wrapper import _resolve_render_fn
+
+    class Scene:  # the camera path needs only env.mj_model
+        mj_model = mujoco.MjModel.from_xml_string(_SHADOW_XML)
+
+    m = Scene.mj_model
+    d = mjx.put_data(m, mujoco.MjData(m))
+    d = mjx.forward(mjx.put_model(m), d)
+    cam = rzr.lookat_camera((0.0, -1.2, 1.2), (0.0, 0.0, 0.0))
+    lit = np.asarray(_resolve_render_fn(Scene(), None, cam, 32, True)(d))
+    flat = np.asarray(_resolve_render_fn(Scene(), None, cam, 32, False)(d))
+    opts = rzr.RenderOptions(shadows=False)
+    ref = np.asarray(rzr.render(rzr.build_scene(m, opts), d, cam, 32, 32, opts))
+    np.testing.assert_array_equal(flat, ref)
+    assert (lit.astype(int).sum(-1) < flat.astype(int).sum(-1) - 30).sum() > 5  # a shadow
+
+
+def test_shadows_off_needs_a_render_fn_that_takes_options(toy):
+    env, emb = toy
+    with pytest.raises(ValueError, match="shadows=False"):
+        wrap_for_training(env, clip=emb, config=RewardZeroConfig(resolution=16, shadows=False))
+    with pytest.raises(ValueError, match="shadows"):
+        RewardZeroConfig(shadows="no")

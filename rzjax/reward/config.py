@@ -38,6 +38,8 @@ class RewardZeroConfig:
       clip_attention: CLIP attention kernel ("auto" = on GPU in bf16 the fused Pallas kernel
         up to 256 tokens and cuDNN beyond, else XLA; or "xla", "cudnn", "pallas"; docs/clip.md).
       chunk_size: render+embed at most this many envs at once (bounds memory); None = all.
+      shadows: cast the renderer's hard shadows in the reward's frames (about 1.5x faster
+        rendering without them; CLIP sees flatter frames).
     """
 
     potential: str = "clip_direct"
@@ -55,6 +57,7 @@ class RewardZeroConfig:
     clip_dtype: str = "auto"
     clip_attention: str = "auto"
     chunk_size: int | None = None
+    shadows: bool = True
 
     def __post_init__(self):
         def check(ok: bool, msg: str):
@@ -80,6 +83,7 @@ class RewardZeroConfig:
         chunk_ok = isinstance(self.chunk_size, int) and self.chunk_size >= 1
         check(self.chunk_size is None or chunk_ok,
               f"chunk_size={self.chunk_size!r} must be None or an int >= 1")
+        check(isinstance(self.shadows, bool), f"shadows={self.shadows!r} must be a bool")
         check(isinstance(self.baseline_prompts, tuple),
               "baseline_prompts must be a tuple of strings (hashable)")
         if self.potential == "vlmrm":

@@ -66,17 +66,28 @@ def embed_text_once(
     return TextEmbeddings(goal_embs, ens, base)
 
 
-def _resolve_render_fn(env: Env, render_fn, camera, resolution: int) -> Callable:
+def _resolve_render_fn(env: Env, render_fn, camera, resolution: int, shadows: bool) -> Callable:
     if render_fn is not None:
         return render_fn
     if camera is not None and hasattr(env, "mj_model"):
         from rzjax import render as rzr  # local: only needed when a camera is named
 
-        scene = rzr.build_scene(env.mj_model)
-        return lambda data: rzr.render(scene, data, camera, resolution, resolution)
+        opts = rzr.RenderOptions(shadows=shadows)
+        scene = rzr.build_scene(env.mj_model, opts)
+        return lambda data: rzr.render(scene, data, camera, resolution, resolution, opts)
     maker = getattr(env, "render_fn", None)
     if callable(maker):
-        return maker(resolution, resolution)
+        if shadows:
+            return maker(resolution, resolution)
+        from rzjax import render as rzr
+
+        try:  # rzjax tasks take options=; a third-party render_fn(height, width) may not
+            return maker(resolution, resolution, options=rzr.RenderOptions(shadows=False))
+        except TypeError as e:
+            raise ValueError(
+                "RewardZeroConfig(shadows=False) needs env.render_fn(height, width, options=...) "
+                f"or an explicit render_fn; {type(env).__name__}.render_fn rejected it: {e}"
+            ) from e
     raise ValueError(
         "RewardZeroWrapper needs frames: pass render_fn(pipeline_state) -> uint8[H, W, 3], or "
         "wrap an env with a render_fn(height, width) method, or name a camera of env.mj_model"
@@ -123,7 +134,7 @@ class RewardZeroWrapper(Wrapper):
             raise ValueError('potential="caption" needs caption_fn(frames) -> int32[B, 77] tokens')
         self._embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
         resolution = config.resolution or int(self._embedder.image_size)
-        self._render = _resolve_render_fn(env, render_fn, camera, resolution)
+        self._render = _resolve_render_fn(env, render_fn, camera, resolution, config.shadows)
         self._text = text_embeddings or embed_text_once(
             self._embedder, goal_sentences(goal, env), config.baseline_prompts
         )
