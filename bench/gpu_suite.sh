@@ -49,7 +49,7 @@ done
 sleep 5; nvidia-smi --query-gpu=memory.used --format=csv,noheader
 # wait for the PPO warm-up (the longest compile), packing every 30 s
 while [ "$P_PPO" != 0 ] && kill -0 $P_PPO 2>/dev/null && [ "$(left)" -gt ${STAGE2:-290} ]; do sleep 30; pack; echo "t=$(el) s"; nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv,noheader; done
-echo "ppo warm done at $(el) s"; tail -5 logs/warm_ppo.log
+[ "$P_PPO" != 0 ] && { echo "ppo warm done at $(el) s"; tail -5 logs/warm_ppo.log; }
 # the timed runs want the card alone: wait for the remaining warm-ups (bounded)
 while [ -n "$(jobs -rp)" ] && [ "$(left)" -gt ${STAGE2:-290} ]; do sleep 10; done
 echo "stage 1 done at $(el) s; still running: $(jobs -rp | wc -l)"

@@ -8,8 +8,7 @@ el() { echo $(( $(date +%s) - T0 )); }
 left() { echo $(( DEADLINE - $(el) )); }
 pack() { tar czf "$OUT/resultsB.tgz" results logs 2>/dev/null; }
 mkdir -p logs results
-if [ ! -d /tmp/site ]; then source bench/gpu_env.sh > logs/setupB.log 2>&1; else
-  export PYTHONPATH=/tmp/rz:/tmp/site RZJAX_CACHE_DIR="$PWD/.devcache" MUJOCO_GL=egl PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_MEM_FRACTION=0.9; fi
+source bench/gpu_env.sh > logs/setupB.log 2>&1
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 echo "setup done at $(el) s"; nvidia-smi --query-gpu=name --format=csv,noheader
 for t in push_cube stack_cube peg_insertion open_drawer anymal_reach; do

@@ -202,8 +202,6 @@ def test_prompt_ensemble_and_chunking(toy):
         jax.eval_shape(bad.reset, keys)
 
 
-
-
 _SHADOW_XML = """
 <mujoco>
   <worldbody>
