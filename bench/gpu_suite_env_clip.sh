@@ -1,6 +1,10 @@
 #!/bin/bash
 # Env-throughput table of every task (parallel compile warm-up, then timed) and the CLIP rows.
 #   DEADLINE=560 bash bench/gpu_suite_env_clip.sh
+# Knobs for a short run: RENDER=1 adds the renderer cells gpu_suite.sh times (128/64 px x
+# 256/4096 envs, timed first); PUSHVAR="base;k=v,..." adds push_cube variants at 4096 envs
+# (timed before the table); NOCLIP=1 drops the CLIP rows; WARM (s, default 240) bounds each
+# compile warm-up.
 T0=$(date +%s)
 OUT=${OUT:-gpu_out}; mkdir -p "$OUT"
 : "${DEADLINE:?set DEADLINE (seconds)}"
@@ -11,15 +15,38 @@ mkdir -p logs results
 source bench/gpu_env.sh > logs/setupB.log 2>&1
 export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
 echo "setup done at $(el) s"; nvidia-smi --query-gpu=name --format=csv,noheader
+W="env XLA_PYTHON_CLIENT_PREALLOCATE=false"
+if [ -n "$RENDER" ]; then
+  for s in push_cube stack_cube peg_insertion open_drawer anymal_reach primitives; do
+    $W timeout ${WARM:-240} python bench/render_throughput.py --compile-only --scenes $s --full-grid \
+      --resolutions 128 64 --envs 256 4096 --no-extra --out results/warm_render_$s \
+      > logs/warm_render_$s.log 2>&1 &
+  done
+fi
+[ -n "$PUSHVAR" ] && $W timeout ${WARM:-240} python bench/env_throughput.py --compile-only --tasks push_cube \
+  --envs 4096 --variants "$PUSHVAR" --out results/warm_env_push > logs/warm_env_push.log 2>&1 &
 for t in push_cube stack_cube peg_insertion open_drawer anymal_reach; do
-  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout 240 python bench/env_throughput.py --compile-only \
+  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout ${WARM:-240} python bench/env_throughput.py --compile-only \
     --tasks $t --out results/warm_env_$t > logs/warm_env_$t.log 2>&1 &
 done
-wait; echo "env warm-up done at $(el) s"; tail -3 logs/warm_env_*.log; pack
-timeout $(( $(left) - 120 )) python bench/env_throughput.py --out results/env_all > logs/env_all.log 2>&1
+wait; echo "warm-up done at $(el) s"; tail -3 logs/warm_*.log; pack
+if [ -n "$RENDER" ]; then
+  RB=$(( $(left) * 2 / 5 )); [ "$RB" -gt 170 ] && RB=170  # the rest is for the env rows
+  timeout $RB python bench/render_throughput.py --full-grid --resolutions 128 64 \
+    --envs 256 4096 --no-extra --time-budget $(( RB - 25 )) --out results/render_cells \
+    > logs/render_cells.log 2>&1
+  echo "rc=$? render_cells done at $(el) s"; tail -30 logs/render_cells.log; pack
+fi
+if [ -n "$PUSHVAR" ]; then
+  timeout $(( $(left) / 4 )) python bench/env_throughput.py --tasks push_cube --envs 4096 \
+    --variants "$PUSHVAR" --out results/env_push > logs/env_push.log 2>&1
+  echo "rc=$? env_push done at $(el) s"; tail -10 logs/env_push.log; pack
+fi
+R=120; [ -n "$NOCLIP" ] && R=5  # time kept back for the CLIP rows
+timeout $(( $(left) - R )) python bench/env_throughput.py --out results/env_all > logs/env_all.log 2>&1
 echo "rc=$? env_all done at $(el) s"; tail -25 logs/env_all.log; pack
 B=$(( $(left) - 30 ))
-if [ "$B" -gt 60 ]; then
+if [ "$B" -gt 60 ] && [ -z "$NOCLIP" ]; then
   timeout $(( $(left) - 5 )) python bench/clip_throughput.py --time-budget $B \
     --out results/clip_all > logs/clip_all.log 2>&1
   echo "rc=$? clip done at $(el) s"; tail -40 logs/clip_all.log
