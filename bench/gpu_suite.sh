@@ -49,7 +49,7 @@ done
 sleep 5; nvidia-smi --query-gpu=memory.used --format=csv,noheader
 # wait for the PPO warm-up (the longest compile), packing every 30 s
 while [ "$P_PPO" != 0 ] && kill -0 $P_PPO 2>/dev/null && [ "$(left)" -gt ${STAGE2:-290} ]; do sleep 30; pack; echo "t=$(el) s"; nvidia-smi --query-gpu=memory.used,utilization.gpu --format=csv,noheader; done
-[ "$P_PPO" != 0 ] && { echo "ppo warm done at $(el) s"; tail -5 logs/warm_ppo.log; }
+[ "$P_PPO" != 0 ] && { echo "ppo warm done at $(el) s"; tail -n 5 logs/warm_ppo.log; }
 # the timed runs want the card alone: wait for the remaining warm-ups (bounded)
 while [ -n "$(jobs -rp)" ] && [ "$(left)" -gt ${STAGE2:-290} ]; do sleep 10; done
 echo "stage 1 done at $(el) s; still running: $(jobs -rp | wc -l)"
@@ -61,7 +61,7 @@ step() {  # step NAME MIN_SECONDS CMD...
   if [ "$(left)" -lt "$need" ]; then echo "skip $name (left $(left) s)"; return; fi
   echo "== $name at $(el) s"
   timeout $(( $(left) - 5 )) "$@" > "logs/$name.log" 2>&1; echo "rc=$? $name done at $(el) s"
-  tail -15 "logs/$name.log"; pack
+  tail -n 15 "logs/$name.log"; pack
 }
 step render_cells 60 python bench/render_throughput.py --full-grid --resolutions 128 64 \
   --envs 256 4096 --no-extra --time-budget 120 --out results/render_cells
@@ -78,5 +78,5 @@ CB="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,CON
 wait
 # plot the oracle comparison from whatever finished
 python bench/train_throughput.py --skip-throughput --oracle-groups "" --out results/train \
-  > logs/oracle_plot.log 2>&1; tail -5 logs/oracle_plot.log
+  > logs/oracle_plot.log 2>&1; tail -n 5 logs/oracle_plot.log
 pack; echo "end at $(el) s"; ls -la "$OUT"

@@ -29,26 +29,26 @@ for t in push_cube stack_cube peg_insertion open_drawer anymal_reach; do
   XLA_PYTHON_CLIENT_PREALLOCATE=false timeout ${WARM:-240} python bench/env_throughput.py --compile-only \
     --tasks $t --out results/warm_env_$t > logs/warm_env_$t.log 2>&1 &
 done
-wait; echo "warm-up done at $(el) s"; tail -3 logs/warm_*.log; pack
+wait; echo "warm-up done at $(el) s"; tail -n 3 logs/warm_*.log; pack
 if [ -n "$RENDER" ]; then
   RB=$(( $(left) * 2 / 5 )); [ "$RB" -gt 170 ] && RB=170  # the rest is for the env rows
   timeout $RB python bench/render_throughput.py --full-grid --resolutions 128 64 \
     --envs 256 4096 --no-extra --time-budget $(( RB - 25 )) --out results/render_cells \
     > logs/render_cells.log 2>&1
-  echo "rc=$? render_cells done at $(el) s"; tail -30 logs/render_cells.log; pack
+  echo "rc=$? render_cells done at $(el) s"; tail -n 30 logs/render_cells.log; pack
 fi
 if [ -n "$PUSHVAR" ]; then
   timeout $(( $(left) / 4 )) python bench/env_throughput.py --tasks push_cube --envs 4096 \
     --variants "$PUSHVAR" --out results/env_push > logs/env_push.log 2>&1
-  echo "rc=$? env_push done at $(el) s"; tail -10 logs/env_push.log; pack
+  echo "rc=$? env_push done at $(el) s"; tail -n 10 logs/env_push.log; pack
 fi
 R=120; [ -n "$NOCLIP" ] && R=5  # time kept back for the CLIP rows
 timeout $(( $(left) - R )) python bench/env_throughput.py --out results/env_all > logs/env_all.log 2>&1
-echo "rc=$? env_all done at $(el) s"; tail -25 logs/env_all.log; pack
+echo "rc=$? env_all done at $(el) s"; tail -n 25 logs/env_all.log; pack
 B=$(( $(left) - 30 ))
 if [ "$B" -gt 60 ] && [ -z "$NOCLIP" ]; then
   timeout $(( $(left) - 5 )) python bench/clip_throughput.py --time-budget $B \
     --out results/clip_all > logs/clip_all.log 2>&1
-  echo "rc=$? clip done at $(el) s"; tail -40 logs/clip_all.log
+  echo "rc=$? clip done at $(el) s"; tail -n 40 logs/clip_all.log
 fi
 pack; echo "end at $(el) s"
