@@ -5,22 +5,13 @@
 # $OUT/results.tgz every 30 s. Knobs: DEADLINE (s, required), NOPPO / NOORACLE / NOENV=1 drop
 # parts, STAGE2 (s left when stage 2 starts regardless). Example:
 #   DEADLINE=570 bash bench/gpu_suite.sh
-T0=$(date +%s)
-OUT=${OUT:-gpu_out}; mkdir -p "$OUT"
-: "${DEADLINE:?set DEADLINE (seconds)}"
-el() { echo $(( $(date +%s) - T0 )); }
-left() { echo $(( DEADLINE - $(el) )); }
-pack() { tar czf "$OUT/results.tgz" results logs 2>/dev/null; }
-mkdir -p logs results
+PACK=results.tgz
 export PUSH_VARIANTS="base;sim_dt=0.016666666666666666,solver_iterations=6;sim_dt=0.016666666666666666;sim_dt=0.016666666666666666,solver_iterations=8;sim_dt=0.0125"
-source bench/gpu_env.sh > logs/setup.log 2>&1
-cat logs/setup.log
-export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache
-export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
+source bench/gpu_suite_lib.sh
+cat logs/setup_results.log
 echo "setup done at $(el) s"
 
 # ---- stage 1: warm-ups in parallel (no preallocation, so they share the card) ----
-W="env XLA_PYTHON_CLIENT_PREALLOCATE=false"
 P_PPO=0
 if [ -z "$NOPPO" ]; then
 $W timeout $(( $(left) - 20 )) python bench/train_throughput.py --rows zero25 \
@@ -34,11 +25,7 @@ for g in $GROUPS_; do
   $W timeout $(( $(left) - 15 )) python bench/train_throughput.py --skip-throughput \
     --oracle-groups "$g" --out results/train > "logs/oracle_$g.log" 2>&1 &
 done
-for s in push_cube stack_cube peg_insertion open_drawer anymal_reach primitives; do
-  $W nice -n 10 timeout 300 python bench/render_throughput.py --compile-only --scenes $s --full-grid \
-    --resolutions 128 64 --envs 256 4096 --no-extra --out results/warm_render_$s \
-    > logs/warm_render_$s.log 2>&1 &
-done
+warm_render 300
 [ -z "$NOENV" ] && $W nice -n 10 timeout 300 python bench/env_throughput.py --compile-only --tasks push_cube --envs 4096 \
   --variants "$PUSH_VARIANTS" --out results/warm_env_push > logs/warm_env_push.log 2>&1 &
 VS_=("" "sim_dt=0.016666666666666666,solver_iterations=6" "sim_dt=0.016666666666666666,solver_iterations=8"); [ -n "$NOENV" ] && VS_=()
@@ -63,8 +50,8 @@ step() {  # step NAME MIN_SECONDS CMD...
   timeout $(( $(left) - 5 )) "$@" > "logs/$name.log" 2>&1; echo "rc=$? $name done at $(el) s"
   tail -n 15 "logs/$name.log"; pack
 }
-step render_cells 60 python bench/render_throughput.py --full-grid --resolutions 128 64 \
-  --envs 256 4096 --no-extra --time-budget 120 --out results/render_cells
+step render_cells 60 python bench/render_throughput.py "${RENDER_CELLS[@]}" --time-budget 120 \
+  --out results/render_cells
 [ -z "$NOPPO" ] && step ppo_timed 90 python bench/train_throughput.py --rows dense,zero25 --skip-oracle \
   --out results/train
 [ -z "$NOENV" ] && step env_push 30 python bench/env_throughput.py --tasks push_cube --envs 4096 \

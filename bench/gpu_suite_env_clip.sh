@@ -5,36 +5,21 @@
 # 256/4096 envs, timed first); PUSHVAR="base;k=v,..." adds push_cube variants at 4096 envs
 # (timed before the table); NOCLIP=1 drops the CLIP rows; WARM (s, default 240) bounds each
 # compile warm-up.
-T0=$(date +%s)
-OUT=${OUT:-gpu_out}; mkdir -p "$OUT"
-: "${DEADLINE:?set DEADLINE (seconds)}"
-el() { echo $(( $(date +%s) - T0 )); }
-left() { echo $(( DEADLINE - $(el) )); }
-pack() { tar czf "$OUT/resultsB.tgz" results logs 2>/dev/null; }
-mkdir -p logs results
-source bench/gpu_env.sh > logs/setupB.log 2>&1
-export JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0
+PACK=resultsB.tgz
+source bench/gpu_suite_lib.sh
 echo "setup done at $(el) s"; nvidia-smi --query-gpu=name --format=csv,noheader
-W="env XLA_PYTHON_CLIENT_PREALLOCATE=false"
-if [ -n "$RENDER" ]; then
-  for s in push_cube stack_cube peg_insertion open_drawer anymal_reach primitives; do
-    $W timeout ${WARM:-240} python bench/render_throughput.py --compile-only --scenes $s --full-grid \
-      --resolutions 128 64 --envs 256 4096 --no-extra --out results/warm_render_$s \
-      > logs/warm_render_$s.log 2>&1 &
-  done
-fi
+[ -n "$RENDER" ] && warm_render ${WARM:-240}
 [ -n "$PUSHVAR" ] && $W timeout ${WARM:-240} python bench/env_throughput.py --compile-only --tasks push_cube \
   --envs 4096 --variants "$PUSHVAR" --out results/warm_env_push > logs/warm_env_push.log 2>&1 &
 for t in push_cube stack_cube peg_insertion open_drawer anymal_reach; do
-  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout ${WARM:-240} python bench/env_throughput.py --compile-only \
+  $W timeout ${WARM:-240} python bench/env_throughput.py --compile-only \
     --tasks $t --out results/warm_env_$t > logs/warm_env_$t.log 2>&1 &
 done
 wait; echo "warm-up done at $(el) s"; tail -n 3 logs/warm_*.log; pack
 if [ -n "$RENDER" ]; then
   RB=$(( $(left) * 2 / 5 )); [ "$RB" -gt 170 ] && RB=170  # the rest is for the env rows
-  timeout $RB python bench/render_throughput.py --full-grid --resolutions 128 64 \
-    --envs 256 4096 --no-extra --time-budget $(( RB - 25 )) --out results/render_cells \
-    > logs/render_cells.log 2>&1
+  timeout $RB python bench/render_throughput.py "${RENDER_CELLS[@]}" --time-budget $(( RB - 25 )) \
+    --out results/render_cells > logs/render_cells.log 2>&1
   echo "rc=$? render_cells done at $(el) s"; tail -n 30 logs/render_cells.log; pack
 fi
 if [ -n "$PUSHVAR" ]; then
