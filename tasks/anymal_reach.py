@@ -11,7 +11,8 @@ ManiSkill ``quadruped_reach.py`` / ``anymal_c.py`` (maniskill_tasks.md section 6
 * Action: 12-D in [-1, 1], ``pd_joint_delta_pos``: target = *measured* qpos + 0.225 a (rad),
   joints in ManiSkill's order (``anymal.JOINTS``: 4 HAA, 4 HFE, 4 KFE); position actuators
   kp 80, kv 2, +-100 N m. Non-finite actions are zeroed and flagged (``metrics['bad_action']``).
-* Episode: 200 control steps at 20 Hz; done on success or fail (ManiSkill terminates on both).
+* Episode: 200 control steps at 20 Hz; done on fail (ManiSkill also terminates on success;
+  here only with ``terminate_on_success``: see ``TaskConfig`` for why).
 * success = d < 0.35 m and not fallen, d = |goal_xy - base_xy|. fail = fallen.
 * Dense reward r = 1 + 2 (1 - tanh d) - 2 v_z^2 - 0.05 (w_x^2 + w_y^2) - [knee contact]
   - 0.05 |q - q_standing|, 0 when fallen (root velocities in the world frame);
@@ -56,7 +57,7 @@ from brax.envs.base import State
 from mujoco import mjx
 
 from rzjax.tasks import anymal, scene
-from rzjax.tasks.base import MjxTask, TaskConfig, nan_guard
+from rzjax.tasks.base import MjxTask, TaskConfig, episode_done, nan_guard
 
 __all__ = [
     "REWARD_TERMS",
@@ -311,8 +312,8 @@ class AnymalReach(MjxTask):
         )
         metrics.setdefault("nan", jnp.float32(0.0))
         reward = jnp.asarray(self._reward(t), jnp.float32)
-        state = State(data, self.observe(data, t), reward, jnp.maximum(success, fail), metrics,
-                      dict(info))  # fmt: skip
+        done = episode_done(self._config, success, fail)
+        state = State(data, self.observe(data, t), reward, done, metrics, dict(info))
         return nan_guard(state)
 
     def make_oracle(self):

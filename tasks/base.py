@@ -12,7 +12,7 @@ import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-__all__ = ["MjxTask", "Oracle", "State", "TaskConfig", "nan_guard", "oracle"]
+__all__ = ["MjxTask", "Oracle", "State", "TaskConfig", "episode_done", "nan_guard", "oracle"]
 
 
 class Oracle(NamedTuple):
@@ -37,11 +37,25 @@ class TaskConfig:
     episode_length: int = 50
     ctrl_dt: float = 0.05  # ManiSkill's 20 Hz control period.
     sim_dt: float = 0.005  # MJX-stable physics step; ManiSkill's PhysX used 0.01 s.
+    # ManiSkill ends an episode on success, but its PPO then bootstraps V(final obs) as if the
+    # episode went on. Brax PPO bootstraps nothing after a non-truncation ``done``, so ending on
+    # success makes a success worth one step of reward while hovering next to it pays every
+    # step (measured: PPO learns to hover). By default success therefore does not end the
+    # episode (ManiSkill's ``ignore_terminations`` semantics, as in its evaluation): only
+    # ``fail``, a physics NaN or the time limit do. True restores ManiSkill's terminations.
+    terminate_on_success: bool = False
 
     @property
     def n_substeps(self) -> int:
         """Physics steps per control step."""
         return int(round(self.ctrl_dt / self.sim_dt))
+
+
+def episode_done(config: TaskConfig, success: jax.Array, fail: jax.Array) -> jax.Array:
+    """``done`` of a step: ``fail``, or ``success | fail`` with ``config.terminate_on_success``."""
+    success = jnp.asarray(success, jnp.float32)
+    fail = jnp.asarray(fail, jnp.float32)
+    return jnp.maximum(success, fail) if config.terminate_on_success else fail
 
 
 def nan_guard(state: State) -> State:

@@ -2,8 +2,8 @@
 
 A subclass builds its model, samples an initial ``mjx.Data`` and computes its task terms;
 this class turns them into Brax states: the ManiSkill observation prefix (9 qpos, 9 qvel),
-``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``), ``done`` on success
-or fail, every reward term as ``metrics['reward/<term>']`` and NaN handling.
+``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``), ``done`` on fail
+(and on success only with ``terminate_on_success``, see ``TaskConfig``), every reward term as ``metrics['reward/<term>']`` and NaN handling.
 
 Kinematic quantities (TCP, object poses) are read from ``data.xpos``/``site_xpos`` after the
 last substep, i.e. they lag ``qpos`` by one physics substep (MuJoCo's ``mj_step`` semantics);
@@ -23,7 +23,7 @@ from brax.envs.base import State
 from mujoco import mjx
 
 from rzjax.tasks import panda
-from rzjax.tasks.base import MjxTask, nan_guard
+from rzjax.tasks.base import MjxTask, episode_done, nan_guard
 
 __all__ = ["PandaTask", "add_pairs", "pair_friction"]
 
@@ -119,7 +119,7 @@ class PandaTask(MjxTask):
         )
         metrics.setdefault("nan", jnp.float32(0.0))
         reward = jnp.asarray(t["dense"] / self.max_dense, jnp.float32)
-        done = jnp.maximum(success, fail)
+        done = episode_done(self._config, success, fail)
         state = State(data, self.observe(data), reward, done, metrics, info)
         return nan_guard(state)
 
@@ -154,7 +154,7 @@ def observed_state(task, data: mjx.Data, reward_terms, max_dense: float, prev: S
     """State of a Panda task whose ``task._observe(data)`` returns ``(obs, terms)``.
 
     ``prev`` is None at reset (zero reward, not done) and the previous state in ``step``
-    (reward = dense / max_dense, done on success; metrics and info carried over).
+    (reward = dense / max_dense, ``done`` per ``episode_done``; metrics and info carried over).
     """
     obs, terms = task._observe(data)
     dense = terms["dense"]
@@ -168,7 +168,8 @@ def observed_state(task, data: mjx.Data, reward_terms, max_dense: float, prev: S
         metrics["nan"] = jnp.float32(0.0)
         return nan_guard(State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics, info))
     return nan_guard(prev.replace(pipeline_state=data, obs=obs, reward=dense / max_dense,
-                                  done=metrics["success"], metrics=metrics, info=info))
+                                  done=episode_done(task.config, metrics["success"], 0.0),
+                                  metrics=metrics, info=info))
 
 
 def delta_pos_step(task, state: State, action: jax.Array, reward_terms, max_dense: float) -> State:

@@ -129,7 +129,8 @@ def test_oracle_reaches_the_goal(rollout):
         assert succ.any(), f"oracle env {i} never reached the goal"
         t = int(np.argmax(succ))
         assert t < 150 and traj["fail"][i, : t + 1].max() == 0.0
-        assert traj["done"][i, t] == 1.0 and traj["obs"][i, t, 30] == 1.0  # reached_goal
+        # success does not end the episode (TaskConfig.terminate_on_success is False)
+        assert traj["done"][i, t] == 0.0 and traj["obs"][i, t, 30] == 1.0  # reached_goal
         base = traj["qpos"][i, t, :2]
         assert np.linalg.norm(first["goal"][i] - base) < 0.35
         # Progress and dense reward rise along the walk.
