@@ -12,6 +12,12 @@ time), else the baselines' totals.
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
+
+ACTIVATIONS = ("swish", "tanh", "relu", "elu")
+DISTRIBUTIONS = ("tanh_normal", "normal")
+NOISE_STD_TYPES = ("scalar", "log")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,6 +43,16 @@ class PPOConfig:
     num_eval_envs: int = 16
     policy_hidden: tuple[int, ...] = (256, 256, 256)
     value_hidden: tuple[int, ...] = (256, 256, 256)
+    # Resample every env's initial state this many times per epoch (Brax's
+    # ``num_resets_per_eval``); 0 replays each env's first initial state after every episode.
+    num_resets_per_eval: int = 0
+    bootstrap_on_timeout: bool = False
+    # Policy head (Brax ``make_ppo_networks``): "tanh_normal" with a state-dependent softplus
+    # std (Brax's default) or "normal" with a learned state-independent std (ManiSkill's).
+    distribution: str = "tanh_normal"
+    noise_std_type: str = "scalar"
+    init_noise_std: float = 1.0
+    activation: str = "swish"
 
     @property
     def resolved_batch_size(self) -> int:
@@ -50,8 +66,30 @@ class PPOConfig:
         """Env steps collected per PPO training step."""
         return self.resolved_batch_size * self.num_minibatches * self.unroll_length
 
+    def network_factory(self) -> Callable:
+        """Brax's ``make_ppo_networks`` with this config's sizes, head and activation."""
+        from brax.training.agents.ppo import networks as ppo_networks
+        from flax import linen
+
+        kwargs: dict = dict(policy_hidden_layer_sizes=self.policy_hidden,
+                            value_hidden_layer_sizes=self.value_hidden)
+        if self.activation != "swish":  # Brax's default; passed only when changed
+            kwargs["activation"] = getattr(linen, self.activation)
+        if self.distribution != "tanh_normal":
+            kwargs.update(distribution_type=self.distribution,
+                          noise_std_type=self.noise_std_type,
+                          init_noise_std=self.init_noise_std)
+        return functools.partial(ppo_networks.make_ppo_networks, **kwargs)
+
     def validate(self, device_count: int = 1) -> None:
         """Raise ValueError naming the problem if Brax would reject these settings."""
+        for name, value, valid in (("activation", self.activation, ACTIVATIONS),
+                                   ("distribution", self.distribution, DISTRIBUTIONS),
+                                   ("noise_std_type", self.noise_std_type, NOISE_STD_TYPES)):
+            if value not in valid:
+                raise ValueError(f"{name}={value!r} is not one of {', '.join(valid)}")
+        if self.num_resets_per_eval < 0:
+            raise ValueError(f"num_resets_per_eval={self.num_resets_per_eval} must be >= 0")
         bs, mb, n = self.resolved_batch_size, self.num_minibatches, self.num_envs
         if min(n, mb, bs, self.unroll_length, self.num_updates_per_batch) < 1:
             raise ValueError("num_envs, num_minibatches, batch_size, unroll_length and "
@@ -79,6 +117,8 @@ class PPOConfig:
             max_grad_norm=self.max_grad_norm, vf_loss_coefficient=self.vf_loss_coefficient,
             normalize_observations=self.normalize_observations,
             reward_scaling=self.reward_scaling, num_evals=self.num_evals,
+            num_resets_per_eval=self.num_resets_per_eval,
+            bootstrap_on_timeout=self.bootstrap_on_timeout,
         )
 
 

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import os
+import sys
 from collections.abc import Callable, Sequence
 
+from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
 from rzjax.reward.config import CLIP_ATTENTION, CLIP_DTYPES, RewardZeroConfig
 
@@ -84,7 +89,11 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
 def configs_from_args(
     args: argparse.Namespace, ppo_config: Callable[..., PPOConfig]
 ) -> tuple[PPOConfig, RewardZeroConfig]:
-    """(PPOConfig, RewardZeroConfig) from parsed flags; bad values raise ValueError."""
+    """(PPOConfig, RewardZeroConfig) from parsed flags; bad values raise ValueError.
+
+    The RewardZeroConfig's ``mode`` is left at its default: ``experiment_configs`` sets it
+    per run from ``--reward`` / ``--compare``.
+    """
     over = {
         "num_timesteps": args.steps, "num_envs": args.num_envs,
         "unroll_length": args.unroll_length, "num_minibatches": args.num_minibatches,
@@ -110,6 +119,90 @@ def configs_from_args(
         vlmrm_alpha=args.vlmrm_alpha, clip_dtype=args.clip_dtype,
         clip_attention=args.clip_attention, chunk_size=args.chunk_size,
         shadows=not args.no_shadows,
-        mode="zero" if args.reward == "zero" else "dense+zero",
     )
     return ppo, rz
+
+
+def experiment_configs(args: argparse.Namespace, ppo: PPOConfig,
+                       rz: RewardZeroConfig) -> list[ExperimentConfig]:
+    """One ``ExperimentConfig`` per (reward mode, seed) the flags ask for."""
+    modes = ["dense", "dense+zero"] if args.compare else [args.reward]
+    return [ExperimentConfig(task=args.task, ppo=ppo,
+                             reward=None if m == "dense" else dataclasses.replace(rz, mode=m),
+                             clip=args.clip, goal=tuple(args.goal), seed=seed,
+                             final_eval_envs=args.eval_envs,
+                             train_metrics=not args.no_train_metrics)
+            for m in modes for seed in args.seeds]
+
+
+def run_dir(out: str, config: ExperimentConfig) -> str:
+    """The run folder of ``config`` under ``out``."""
+    return os.path.join(out, f"{config.task}_{config.reward_mode.replace('+', '_')}"
+                             f"_seed{config.seed}")
+
+
+def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[str]) -> int:
+    """Parse flags, train every requested run with the CLI callbacks, plot a comparison."""
+    from rzjax.ppo_config import ppo_config
+
+    parser = build_parser(clip_names, modes)
+    args = parser.parse_args(argv)
+    try:
+        ppo, rz = configs_from_args(args, ppo_config)
+        configs = experiment_configs(args, ppo, rz)
+        import jax
+
+        if args.distributed:
+            jax.distributed.initialize()
+        if args.compilation_cache:
+            jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        ppo.validate(jax.device_count())
+    except ValueError as e:
+        parser.error(str(e))
+    from rzjax import callbacks as cbs
+    from rzjax import train as tr
+
+    clip = None
+    if any(c.uses_clip for c in configs):
+        from rzjax.clip import WeightsUnavailableError
+
+        try:
+            clip, _ = tr.load_reward_model(args.clip)
+        except WeightsUnavailableError as e:
+            print(f"error: CLIP weights for {args.clip} are not available.\n{e}", file=sys.stderr)
+            return 2
+    labels = {tr.reward_label(c, "") for c in configs if c.reward is not None}
+    if clip is not None:
+        from rzjax.clip import RANDOM_FIXTURE_LABEL
+
+        labels = {RANDOM_FIXTURE_LABEL if clip.config.random_fixture else args.clip}
+    modes_run = sorted({c.reward_mode for c in configs}, key=list(modes).index)
+    print(f"rzjax.train task={args.task} reward={'/'.join(modes_run)} "
+          f"reward_model={'/'.join(sorted(labels)) or 'none'} seeds={args.seeds} "
+          f"devices={jax.device_count()}")
+    results: dict[str, list] = {m: [] for m in modes_run}
+    for config in configs:
+        out_dir = run_dir(args.out, config)
+        if jax.process_index() > 0:  # multi-host: every process logs into its own folder
+            out_dir = os.path.join(out_dir, f"process{jax.process_index()}")
+        restore = cbs.latest_checkpoint(os.path.join(out_dir, "checkpoints")) if args.resume \
+            else (None, 0)
+        callbacks = [cbs.RunFolder(out_dir, resume=args.resume),
+                     cbs.Checkpointer(os.path.join(out_dir, "checkpoints"))]
+        if not args.no_progress and jax.process_index() == 0:
+            callbacks.append(cbs.ProgressBar())
+        res = tr.train(config, callbacks, clip_model=clip, restore=restore)
+        results[config.reward_mode].append(res)
+    if len(configs) > 1:
+        from rzjax import plots
+
+        title = (f"{args.task}: {' vs '.join(modes_run)} ({len(args.seeds)} seeds; "
+                 f"{'/'.join(sorted(labels)) or 'dense'})")
+        path = plots.plot_compare({m: [r.metrics for r in rs] for m, rs in results.items()},
+                                  os.path.join(args.out, "compare.png"), title)
+        summary = {m: [r.final_eval for r in rs] for m, rs in results.items()}
+        with open(os.path.join(args.out, "compare_summary.json"), "w") as f:
+            json.dump(summary, f, indent=2)
+        print(f"comparison plot: {path}")
+    return 0

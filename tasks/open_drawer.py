@@ -84,6 +84,7 @@ class OpenDrawerConfig(TaskConfig):
     drawer_height: float = 0.16  # height of the drawer front
     drawer_travel: float = 0.26
     drawer_damping: float = 1.0
+    drawer_frictionloss: float = 0.0  # dry friction of the slide (N)
     drawer_mass: float = 1.5
     robot_init_qpos_noise: float = 0.02
     handle_dx_range: tuple[float, float] = (0.52, 0.62)  # handle x minus the robot base x
@@ -188,7 +189,7 @@ class OpenDrawer(MjxTask):
         drawer = cab.add_body(name="drawer", pos=(0.0, 0.0, dz))
         drawer.add_joint(name="drawer_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=(-1, 0, 0),
                          range=(0.0, c.drawer_travel), limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                         damping=c.drawer_damping)
+                         damping=c.drawer_damping, frictionloss=c.drawer_frictionloss)
         drawer.mass = c.drawer_mass
         drawer.inertia = (0.05, 0.05, 0.05)
         drawer.ipos, drawer.iquat = (depth / 2, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)

@@ -1,0 +1,140 @@
+"""The callbacks ``python -m rzjax.train`` attaches to ``train``: run folder, checkpoints, bar.
+
+``RunFolder`` writes metadata.json, metrics.csv, TensorBoard, final.json and the plots of one
+run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders); ``ProgressBar`` shows a
+tqdm bar with the latest success rate. Each works alone, so a notebook can pick any of them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from typing import Any
+
+from rzjax.experiment import Callback, TrainResult
+
+__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "latest_checkpoint"]
+
+
+def latest_checkpoint(ckpt_dir: str) -> tuple[str | None, int]:
+    """(path, step) of the newest ``<step:012d>`` checkpoint folder, or (None, 0)."""
+    if not os.path.isdir(ckpt_dir):
+        return None, 0
+    steps = sorted(int(d) for d in os.listdir(ckpt_dir) if d.isdigit())
+    if not steps:
+        return None, 0
+    return os.path.join(ckpt_dir, f"{steps[-1]:012d}"), steps[-1]
+
+
+def run_metadata(run: dict[str, Any]) -> dict[str, Any]:
+    """The JSON-able description of a run (config, reward model, devices)."""
+    import jax
+
+    cfg = run["config"]
+    return {"task": cfg.task, "reward": cfg.reward_mode, "seed": cfg.seed,
+            "reward_model": run["reward_model"], "ppo": dataclasses.asdict(cfg.ppo),
+            "reward_zero": dataclasses.asdict(cfg.reward) if cfg.reward is not None else None,
+            "task_overrides": dict(cfg.task_overrides), "clip": cfg.clip,
+            "goal": list(cfg.goal) or [getattr(run["env"], "goal", "")],
+            "resumed_from": run["restore"], "devices": [str(d) for d in jax.devices()]}
+
+
+class RunFolder(Callback):
+    """metadata.json, metrics.csv + TensorBoard (every row), final.json and plots at the end."""
+
+    def __init__(self, out_dir: str, *, resume: bool = False):
+        self.out_dir = os.path.abspath(out_dir)
+        self.resume = resume
+        self.logger = None
+        self.tag = ""
+
+    def on_start(self, run: dict[str, Any]) -> None:
+        """Open the run folder's logger and write metadata.json."""
+        from rzjax.logging_utils import RunLogger
+
+        self.tag = run["tag"]
+        self.logger = RunLogger(self.out_dir, run_metadata(run), resume=self.resume)
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """Append the row to metrics.csv and TensorBoard."""
+        step = int(row["step"])
+        self.logger.log(step, {k: v for k, v in row.items() if k != "step"})
+
+    def on_end(self, result: TrainResult) -> None:
+        """Write final.json and the run's plots; close TensorBoard."""
+        from rzjax import plots
+
+        meta = self.logger.metadata
+        final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
+                 "reward": meta["reward"], "seed": meta["seed"]}
+        with open(os.path.join(self.out_dir, "final.json"), "w") as f:
+            json.dump(final, f, indent=2)
+        plots.plot_run(self.logger.rows, self.out_dir, self.tag)
+        self.logger.close()
+
+
+class Checkpointer(Callback):
+    """Brax checkpoints (params + network config) under ``ckpt_dir/<step:012d>``."""
+
+    def __init__(self, ckpt_dir: str):
+        self.ckpt_dir = os.path.abspath(ckpt_dir)  # orbax refuses relative paths
+        self._config = None
+
+    def on_start(self, run: dict[str, Any]) -> None:
+        """Build the network config stored beside every checkpoint."""
+        from brax.training import checkpoint as brax_ckpt
+
+        env = run["env"]
+        self._config = brax_ckpt.network_config(
+            observation_size=env.observation_size, action_size=env.action_size,
+            normalize_observations=run["config"].ppo.normalize_observations,
+            network_factory=run["network_factory"])
+
+    def on_params(self, step: int, params: Any) -> None:
+        """Save the parameters of ``step``."""
+        from brax.training import checkpoint as brax_ckpt
+
+        brax_ckpt.save(self.ckpt_dir, step, params, self._config)
+
+
+class ProgressBar(Callback):
+    """A tqdm bar over env steps, with one log line per evaluation."""
+
+    def __init__(self, *, lines: bool = True):
+        self.lines = lines
+        self.bar = None
+        self.last = 0
+        self.tag = ""
+
+    def on_start(self, run: dict[str, Any]) -> None:
+        """Open the bar at the run's start step."""
+        from tqdm import tqdm
+
+        self.tag, self.last = run["tag"], run["start_step"]
+        self.bar = tqdm(total=run["config"].ppo.num_timesteps, initial=self.last, desc=self.tag,
+                        unit="step", unit_scale=True, file=sys.stdout)
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """Advance the bar and print the row's headline numbers."""
+        step = int(row["step"])
+        self.bar.update(step - self.last)
+        self.last = step
+        nan = float("nan")
+        self.bar.set_postfix(sps=f"{row.get('env_steps_per_s', nan):.0f}",
+                             success=f"{row.get('eval/success_once', nan):.2f}")
+        if self.lines and step > 0:
+            self.bar.write(
+                f"[{self.tag}] step {step}: sps {row.get('env_steps_per_s', nan):.0f} "
+                f"success_once {row.get('eval/success_once', nan):.3f} "
+                f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
+                f"return {row.get('eval/return', nan):.3f}")
+
+    def on_end(self, result: TrainResult) -> None:
+        """Close the bar and print the final evaluation."""
+        self.bar.close()
+        f = result.final_eval
+        print(f"[{self.tag}] final ({int(f['eval_envs'])} eval envs): success_once "
+              f"{f['success_once']:.3f} success_at_end {f['success_at_end']:.3f} "
+              f"return {f['return']:.3f}  ({f['wall_s']:.0f} s)")

@@ -1,0 +1,124 @@
+"""What one training run is: ``ExperimentConfig`` in, ``TrainResult`` out, ``Callback`` hooks.
+
+``rzjax.train.train(config, callbacks) -> TrainResult`` is the one training path; the CLI,
+the benchmarks, the notebooks and the tests all build an ``ExperimentConfig`` and call it.
+Logging, checkpoints, progress bars and plots are callbacks (``rzjax.callbacks``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple
+
+from rzjax.ppo_config import PPOConfig, ppo_config
+from rzjax.reward.config import RewardZeroConfig
+
+CLIP_NAMES = ("ViT-B-32", "ViT-B-16", "ViT-L-14", "tiny-random")
+REWARD_MODES = ("dense", "zero", "dense+zero")
+
+__all__ = ["CLIP_NAMES", "REWARD_MODES", "Callback", "ExperimentConfig", "TrainResult",
+           "experiment"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    """One PPO run: task (+ config overrides), PPO settings, reward, CLIP name and seed.
+
+    Attributes:
+      task: a task name (``rzjax.tasks.names()``) or ``point_mass`` (the toy test fixture).
+      task_overrides: ``(field, value)`` pairs replacing fields of the task's config.
+      ppo: Brax PPO settings (``rzjax.ppo_config.ppo_config(task)`` holds the tuned ones).
+      reward: the Reward-Zero config, or None for the env's dense reward alone. Its ``mode``
+        says whether Reward-Zero is added to the dense reward ("dense+zero") or replaces it.
+      clip: the CLIP model whose embeddings score frames (only used when ``reward`` needs CLIP).
+      goal: goal sentences (a prompt ensemble); empty = the task's own goal.
+      seed: the PPO seed (network init, env sampling); evaluation keys derive from it.
+      final_eval_envs: episodes of the evaluation after training.
+      train_metrics: log the training episodes' metrics (one host callback per PPO update).
+    """
+
+    task: str = "push_cube"
+    ppo: PPOConfig = dataclasses.field(default_factory=lambda: ppo_config("push_cube"))
+    reward: RewardZeroConfig | None = None
+    clip: str = "ViT-B-32"
+    goal: tuple[str, ...] = ()
+    seed: int = 0
+    task_overrides: tuple[tuple[str, Any], ...] = ()
+    final_eval_envs: int = 64
+    train_metrics: bool = True
+
+    def __post_init__(self):
+        if self.clip not in CLIP_NAMES:
+            raise ValueError(f"clip={self.clip!r} is not one of {', '.join(CLIP_NAMES)}")
+        if self.reward is not None and not isinstance(self.reward, RewardZeroConfig):
+            raise TypeError(f"reward must be a RewardZeroConfig or None, got {self.reward!r}")
+        if isinstance(self.goal, str):
+            raise TypeError("goal must be a tuple of sentences, e.g. goal=('The cube is ...',)")
+        if self.final_eval_envs < 1:
+            raise ValueError(f"final_eval_envs={self.final_eval_envs} must be >= 1")
+
+    @property
+    def reward_mode(self) -> str:
+        """"dense" (no Reward-Zero), "dense+zero" or "zero"."""
+        return "dense" if self.reward is None else self.reward.mode
+
+    @property
+    def uses_clip(self) -> bool:
+        """Whether the reward needs CLIP weights."""
+        return self.reward is not None and self.reward.uses_clip
+
+    def replace(self, **changes) -> ExperimentConfig:
+        """A copy with ``changes`` (``dataclasses.replace``)."""
+        return dataclasses.replace(self, **changes)
+
+
+def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
+               reward_config: RewardZeroConfig | None = None, clip: str = "ViT-B-32",
+               goal: tuple[str, ...] = (), task_overrides: Mapping[str, Any] | None = None,
+               final_eval_envs: int = 64, **ppo_overrides) -> ExperimentConfig:
+    """An ``ExperimentConfig`` from the task's tuned PPO config plus keyword overrides.
+
+    ``reward`` is a mode ("dense", "dense+zero", "zero"); for the Reward-Zero modes
+    ``reward_config`` (default ``RewardZeroConfig()``) gets that mode.
+    """
+    if reward not in REWARD_MODES:
+        raise ValueError(f"reward={reward!r} is not one of {', '.join(REWARD_MODES)}")
+    rz = None
+    if reward != "dense":
+        rz = dataclasses.replace(reward_config or RewardZeroConfig(), mode=reward)
+    return ExperimentConfig(
+        task=task, ppo=ppo_config(task, **ppo_overrides), reward=rz, clip=clip,
+        goal=tuple(goal), seed=seed, task_overrides=tuple(sorted((task_overrides or {}).items())),
+        final_eval_envs=final_eval_envs)
+
+
+class TrainResult(NamedTuple):
+    """What ``train`` returns (Brax's ``ppo.train`` triple plus the final evaluation)."""
+
+    make_policy: Callable  # make_policy(params, deterministic=True) -> policy(obs, key)
+    params: Any  # (normalizer, policy, value) parameters
+    metrics: list[dict[str, float]]  # one row per evaluation, "step" first
+    final_eval: dict[str, float]  # success_once, success_at_end, return (+ _std), wall_s
+
+
+class Callback:
+    """Hooks of one training run; override what you need (all are no-ops here).
+
+    ``on_start`` gets a dict describing the run (config, env, reward-model label, the step
+    training resumes from); ``on_eval`` every evaluation row (``row['step']``, eval and
+    training metrics); ``on_params`` the parameters after each epoch (for checkpoints);
+    ``on_end`` the ``TrainResult``.
+    """
+
+    def on_start(self, run: dict[str, Any]) -> None:
+        """Called once before training."""
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """Called with every evaluation row."""
+
+    def on_params(self, step: int, params: Any) -> None:
+        """Called with the parameters after every epoch (step > 0)."""
+
+    def on_end(self, result: TrainResult) -> None:
+        """Called once with the result."""
