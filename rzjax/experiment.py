@@ -76,7 +76,8 @@ class ExperimentConfig:
 def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
                reward_config: RewardZeroConfig | None = None, clip: str = "ViT-B-32",
                goal: tuple[str, ...] = (), task_overrides: Mapping[str, Any] | None = None,
-               final_eval_envs: int = 64, **ppo_overrides) -> ExperimentConfig:
+               final_eval_envs: int = 64, train_metrics: bool = True,
+               **ppo_overrides) -> ExperimentConfig:
     """An ``ExperimentConfig`` from the task's tuned PPO config plus keyword overrides.
 
     ``reward`` is a mode ("dense", "dense+zero", "zero"); for the Reward-Zero modes
@@ -90,7 +91,7 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
     return ExperimentConfig(
         task=task, ppo=ppo_config(task, **ppo_overrides), reward=rz, clip=clip,
         goal=tuple(goal), seed=seed, task_overrides=tuple(sorted((task_overrides or {}).items())),
-        final_eval_envs=final_eval_envs)
+        final_eval_envs=final_eval_envs, train_metrics=train_metrics)
 
 
 class TrainResult(NamedTuple):

@@ -1,0 +1,297 @@
+"""Learning benchmark: PPO success vs env steps and vs wall time, tasks x rewards x seeds.
+
+Every run goes through ``rzjax.train.train`` (the product's training path) and is written to
+``<out>/runs/<task>__<variant>__<reward>__seed<k>.json`` as soon as it ends, so a run cut
+short by a time limit keeps every finished run. The summary (``results.csv``/``.json``,
+``table.md`` and ``<task>_curves.png``: success vs env steps and vs training time, mean +- std
+over seeds)
+is rebuilt from every JSON under ``<out>/runs`` (``--summarize`` alone only rebuilds it).
+
+Training time excludes XLA compilation and evaluation: Brax times each training epoch
+(``training/walltime``); the first epoch also compiles, so its time is replaced by the median
+of the other epochs. Runs started with ``--shared-gpu`` (several processes on one card) are
+marked so: their times are not throughput figures.
+
+    python bench/learning.py --tasks push_cube --rewards dense dense+zero --seeds 0 1 2
+    python bench/learning.py --tasks push_cube --variant "term:task.terminate_on_success=true"
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import glob
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from benchutil import write_results  # noqa: E402
+
+THRESHOLDS = (0.5, 0.8, 0.9)
+FIELDS = ["task", "variant", "reward", "reward_model", "seeds", "steps", "complete",
+          "success_once",
+          "success_once_std", "success_at_end", "success_at_end_std", "return",
+          *[f"steps_to_{int(t * 100)}" for t in THRESHOLDS],
+          *[f"train_s_to_{int(t * 100)}" for t in THRESHOLDS],
+          "reached_80", "train_s", "compile_s", "env_steps_per_s", "card", "timing"]
+
+
+def parse_variant(text: str) -> tuple[str, dict, dict]:
+    """``NAME:task.k=v,ppo.k=v`` -> (name, task overrides, PPO overrides)."""
+    name, _, body = text.partition(":")
+    task, ppo = {}, {}
+    for item in filter(None, (s.strip() for s in body.split(","))):
+        key, eq, raw = item.partition("=")
+        scope, dot, field = key.partition(".")
+        if not (eq and dot and scope in ("task", "ppo")):
+            raise ValueError(f"--variant item {item!r}: expected task.FIELD=VALUE or "
+                             "ppo.FIELD=VALUE")
+        low = raw.strip().lower()
+        if low in ("true", "false"):
+            value = low == "true"
+        else:
+            try:
+                value = ast.literal_eval(raw.strip())
+            except (ValueError, SyntaxError):
+                value = raw.strip()
+        (task if scope == "task" else ppo)[field] = value
+    if not name:
+        raise ValueError(f"--variant {text!r} needs a name: NAME:overrides")
+    return name, task, ppo
+
+
+def train_time_curve(rows: list[dict]) -> tuple[np.ndarray, float]:
+    """Training seconds (compilation and evaluation excluded) at each row; compile estimate."""
+    wall = np.asarray([r.get("training/walltime", np.nan) for r in rows], float)
+    steps = np.asarray([r["step"] for r in rows], float)
+    if len(rows) < 2 or not np.isfinite(wall[1:]).any():
+        return np.full(len(rows), np.nan), float("nan")
+    epoch = np.diff(np.concatenate([[0.0], np.where(np.isfinite(wall), wall, 0.0)[1:]]))
+    steady = float(np.median(epoch[1:])) if len(epoch) > 1 else float(epoch[0])
+    compile_s = max(float(epoch[0]) - steady, 0.0)
+    epoch[0] = min(epoch[0], steady)
+    out = np.concatenate([[0.0], np.cumsum(epoch)])
+    return np.where(steps > 0, out, 0.0), compile_s
+
+
+def first_reaching(x: np.ndarray, y: np.ndarray, threshold: float) -> float:
+    """The first x where y >= threshold (nan if never)."""
+    hit = np.nonzero(y >= threshold)[0]
+    return float(x[hit[0]]) if len(hit) else float("nan")
+
+
+def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
+            args: argparse.Namespace, path: str) -> dict:
+    """Train one (task, variant, reward, seed), rewriting its JSON at ``path`` after every
+    evaluation (``complete`` False until the run ends); return the record."""
+    import jax
+
+    from rzjax.experiment import Callback, experiment
+    from rzjax.reward.config import RewardZeroConfig
+    from rzjax.train import reward_label, train
+
+    name, task_over, ppo_over = variant
+    if args.steps:
+        ppo_over = {"num_timesteps": args.steps, **ppo_over}
+    ppo_over = {"num_eval_envs": args.eval_envs, **ppo_over}
+    rz = RewardZeroConfig(potential=args.potential, interval=args.interval)
+    config = experiment(task, reward, seed=seed, reward_config=rz, clip=args.clip,
+                        task_overrides=task_over, final_eval_envs=args.final_eval_envs,
+                        train_metrics=False, **ppo_over)
+    record = {"task": task, "variant": name, "reward": reward, "seed": seed,
+              "reward_model": reward_label(config), "task_overrides": task_over,
+              "ppo": dataclasses.asdict(config.ppo), "rows": [], "final": None,
+              "complete": False, "card": jax.devices()[0].device_kind,
+              "timing": "shared" if args.shared_gpu else "exclusive",
+              "date": time.strftime("%Y-%m-%d")}
+    t0 = time.time()
+
+    def save():
+        train_s, compile_s = train_time_curve(record["rows"])
+        record["compile_s"], record["wall_s"] = compile_s, time.time() - t0
+        for row, t in zip(record["rows"], train_s, strict=True):
+            row["train_s"] = float(t)
+        with open(path + ".tmp", "w") as f:
+            json.dump(record, f, default=float)
+        os.replace(path + ".tmp", path)
+
+    class Writer(Callback):
+        def on_eval(self, row):
+            record["rows"].append(dict(row))
+            save()
+
+    result = train(config, [Writer()])
+    record["final"], record["complete"] = result.final_eval, True
+    save()
+    return record
+
+
+def final_stats(run: dict) -> dict:
+    """The final evaluation of a run, or its last evaluation row if it was cut short."""
+    if run.get("complete") and run["final"]:
+        return run["final"]
+    last = run["rows"][-1] if run["rows"] else {}
+    return {k: last.get(f"eval/{k}", float("nan"))
+            for k in ("success_once", "success_at_end", "return")}
+
+
+def summarize_group(runs: list[dict]) -> dict:
+    """One table row from the seeds of one (task, variant, reward)."""
+    r0 = runs[0]
+    fin = {k: np.asarray([final_stats(r)[k] for r in runs]) for k in
+           ("success_once", "success_at_end", "return")}
+    row = {"task": r0["task"], "variant": r0["variant"], "reward": r0["reward"],
+           "reward_model": r0["reward_model"], "seeds": len(runs),
+           "steps": int(max(r["rows"][-1]["step"] for r in runs)),
+           "success_once": fin["success_once"].mean(),
+           "success_once_std": fin["success_once"].std(),
+           "success_at_end": fin["success_at_end"].mean(),
+           "success_at_end_std": fin["success_at_end"].std(), "return": fin["return"].mean(),
+           "card": r0["card"], "timing": r0["timing"],
+           "complete": all(r.get("complete") for r in runs)}
+    for t in THRESHOLDS:
+        s = [first_reaching(np.asarray([x["step"] for x in r["rows"]]),
+                            np.asarray([x.get("eval/success_once", np.nan) for x in r["rows"]]),
+                            t) for r in runs]
+        w = [first_reaching(np.asarray([x["train_s"] for x in r["rows"]]),
+                            np.asarray([x.get("eval/success_once", np.nan) for x in r["rows"]]),
+                            t) for r in runs]
+        # mean over the seeds that got there; reached_80 says how many did
+        row[f"steps_to_{int(t * 100)}"] = float(np.nanmean(s)) if np.isfinite(s).any() else np.nan
+        row[f"train_s_to_{int(t * 100)}"] = float(np.nanmean(w)) if np.isfinite(w).any() \
+            else np.nan
+        if t == 0.8:
+            row["reached_80"] = f"{int(np.isfinite(s).sum())}/{len(runs)}"
+    row["train_s"] = float(np.mean([r["rows"][-1]["train_s"] for r in runs]))
+    row["compile_s"] = float(np.mean([r["compile_s"] for r in runs]))
+    sps = [r["rows"][-1].get("training/sps", np.nan) for r in runs]
+    row["env_steps_per_s"] = float(np.nanmean(sps)) if np.isfinite(sps).any() else np.nan
+    return row
+
+
+def _fmt(v, digits=0) -> str:
+    if isinstance(v, float) and not np.isfinite(v):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:,.{digits}f}"
+    return str(v)
+
+
+def markdown(rows: list[dict]) -> str:
+    """The summary as a markdown table."""
+    head = ("| task | variant | reward | seeds | env steps | success_once | success_at_end | "
+            "steps to 50 % / 80 % / 90 % | train s to 50 % / 80 % / 90 % | card |")
+    lines = [head, "|" + "---|" * 10]
+    for r in rows:
+        steps = " / ".join(_fmt(r[f"steps_to_{int(t * 100)}"] / 1e6, 2) + ("M" if np.isfinite(
+            r[f"steps_to_{int(t * 100)}"]) else "") for t in THRESHOLDS)
+        secs = " / ".join(_fmt(r[f"train_s_to_{int(t * 100)}"], 1) for t in THRESHOLDS)
+        timing = "" if r["timing"] == "exclusive" else " (shared card: times not comparable)"
+        if not r["complete"]:
+            timing += " (cut short: last evaluation)"
+        lines.append(
+            f"| {r['task']} | {r['variant']} | {r['reward']} | {r['seeds']} | "
+            f"{r['steps'] / 1e6:.1f}M | {r['success_once']:.3f} ± {r['success_once_std']:.3f} | "
+            f"{r['success_at_end']:.3f} ± {r['success_at_end_std']:.3f} | {steps} | {secs} | "
+            f"{r['card']}{timing} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_task(task: str, groups: dict[str, list[dict]], path: str) -> str:
+    """success_once vs env steps and vs training time, mean +- std band per group."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 4))
+    axes = fig.subplots(1, 2)
+    for label, runs in groups.items():
+        for ax, xkey in zip(axes, ("step", "train_s"), strict=True):
+            n = min(len(r["rows"]) for r in runs)
+            x = np.mean([[row[xkey] for row in r["rows"][:n]] for r in runs], axis=0)
+            y = np.asarray([[row.get("eval/success_once", np.nan) for row in r["rows"][:n]]
+                            for r in runs])
+            m, s = y.mean(0), y.std(0)
+            line, = ax.plot(x, m, label=f"{label} ({len(runs)} seeds)")
+            ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
+    axes[0].set_xlabel("env steps")
+    axes[1].set_xlabel("training time, s (compilation and evaluation excluded)")
+    for ax in axes:
+        ax.set_ylabel("eval success_once")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    card = next(iter(groups.values()))[0]["card"]
+    fig.suptitle(f"{task}: PPO success (mean ± std over seeds; {card})")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    return path
+
+
+def summarize(out: str) -> list[dict]:
+    """Rebuild summary.csv, table.md and the curve plots from every run JSON under out."""
+    runs = []
+    for p in sorted(glob.glob(os.path.join(out, "runs", "*.json"))):
+        with open(p) as f:
+            run = json.load(f)
+        if run["rows"]:
+            runs.append(run)
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["task"], r["variant"], r["reward"]), []).append(r)
+    rows = [summarize_group(g) for g in groups.values()]
+    write_results(out, FIELDS, rows, {"thresholds": THRESHOLDS})
+    with open(os.path.join(out, "table.md"), "w") as f:
+        f.write(markdown(rows))
+    for task in sorted({k[0] for k in groups}):
+        plot_task(task, {f"{v} {rw}": g for (t, v, rw), g in groups.items() if t == task},
+                  os.path.join(out, f"{task}_curves.png"))
+    print(markdown(rows))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--tasks", nargs="+", default=["push_cube"])
+    p.add_argument("--rewards", nargs="+", default=["dense"],
+                   choices=["dense", "dense+zero", "zero"])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--variant", action="append", default=[],
+                   help='NAME:task.FIELD=V,ppo.FIELD=V (repeatable; default "default:")')
+    p.add_argument("--steps", type=int, default=None, help="env steps (default: the task's)")
+    p.add_argument("--eval-envs", type=int, default=256, help="eval episodes per evaluation")
+    p.add_argument("--final-eval-envs", type=int, default=512)
+    p.add_argument("--potential", default="oracle", choices=["oracle", "clip_direct"])
+    p.add_argument("--interval", type=int, default=1, help="Reward-Zero interval")
+    p.add_argument("--clip", default="ViT-B-32")
+    p.add_argument("--shared-gpu", action="store_true",
+                   help="mark the runs' timings as measured on a shared card")
+    p.add_argument("--out", default="results/learning")
+    p.add_argument("--summarize", action="store_true", help="only rebuild the summary")
+    args = p.parse_args(argv)
+    try:
+        variants = [parse_variant(v) for v in (args.variant or ["default:"])]
+    except ValueError as e:
+        p.error(str(e))
+    if not args.summarize:
+        os.makedirs(os.path.join(args.out, "runs"), exist_ok=True)
+        for task in args.tasks:
+            for variant in variants:
+                for reward in args.rewards:
+                    for seed in args.seeds:
+                        name = f"{task}__{variant[0]}__{reward.replace('+', '_')}__seed{seed}"
+                        path = os.path.join(args.out, "runs", name + ".json")
+                        rec = run_one(task, variant, reward, seed, args, path)
+                        fe = rec["final"]
+                        print(f"{name}: success_once {fe['success_once']:.3f} success_at_end "
+                              f"{fe['success_at_end']:.3f} train {rec['rows'][-1]['train_s']:.1f}"
+                              f" s, compile {rec['compile_s']:.0f} s", flush=True)
+    summarize(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
