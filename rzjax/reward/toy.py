@@ -40,12 +40,14 @@ class PointMass(Env):
 
     ``physics="mjx"`` steps with ``mjx.step``; ``physics="euler"`` integrates the same dynamics
     (mass 0.1, damping 2) analytically inside the ``mjx.Data``, which compiles in a fraction of
-    the time (CPU tests).
+    the time (CPU tests). As in the rzjax tasks, success ends the episode only with
+    ``terminate_on_success=True`` (Brax PPO bootstraps nothing after such a ``done``).
     """
 
     goal = "the dot is at the right edge of the image"
 
-    def __init__(self, target=(0.3, 0.0), n_substeps: int = 5, physics: str = "mjx"):
+    def __init__(self, target=(0.3, 0.0), n_substeps: int = 5, physics: str = "mjx",
+                 terminate_on_success: bool = False):
         if physics not in ("mjx", "euler"):
             raise ValueError(f"physics={physics!r}; valid: 'mjx', 'euler'")
         self._mj_model = mujoco.MjModel.from_xml_string(_XML)
@@ -53,6 +55,7 @@ class PointMass(Env):
         self._target = jnp.asarray(target, jnp.float32)
         self._n_substeps = n_substeps
         self._physics = physics
+        self._terminate_on_success = terminate_on_success
 
     def _substep(self, _, d: mjx.Data) -> mjx.Data:
         if self._physics == "mjx":
@@ -111,8 +114,9 @@ class PointMass(Env):
         reward = 1.0 - jnp.tanh(5.0 * dist)
         metrics = dict(state.metrics)  # keep keys outer wrappers added (e.g. Brax's EvalWrapper)
         metrics.update({"success": success, "reward/dist": reward})
+        done = success if self._terminate_on_success else jnp.zeros_like(success)
         return state.replace(pipeline_state=data, obs=self._obs(data), reward=reward,
-                             done=success, metrics=metrics)
+                             done=done, metrics=metrics)
 
     def progress(self, state: State) -> jax.Array:
         """1 at the target, 0 at 0.3 m or farther."""
