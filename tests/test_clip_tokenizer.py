@@ -92,7 +92,8 @@ def test_matches_reference_bpe_including_cleanup(tok, vocab):
 
 
 def test_known_ids_and_truncation(tok):
-    out = tok(["a photo of a cat", "word " * 100])
+    with pytest.warns(UserWarning, match="has 100 tokens.*truncated"):
+        out = tok(["a photo of a cat", "word " * 100])
     assert out[0, :7].tolist() == [SOT_ID, 320, 1125, 539, 320, 2368, EOT_ID]
     assert not out[0, 7:].any()
     assert out[1, 0] == SOT_ID and out[1, -1] == EOT_ID and (out[1, 1:-1] != 0).all()
@@ -108,7 +109,8 @@ def test_other_vocabulary_sources(tok, vocab, tmp_path):
     from_json = Tokenizer.from_tokenizer_json(str(tmp_path / "saved.json"))
     for other in (from_files, from_json):
         np.testing.assert_array_equal(other(PLAIN + CLEANED), tok(PLAIN + CLEANED))
-    short = Tokenizer.from_bpe_gz(context_length=8)(["one two three four five six seven"])
+    with pytest.warns(UserWarning, match="truncated to the first 6"):
+        short = Tokenizer.from_bpe_gz(context_length=8)(["one two three four five six seven"])
     assert short.shape == (1, 8) and short[0, -1] == EOT_ID
     fallback = Tokenizer.bytes_only()(["ab"])
     assert fallback[0, :4].tolist() == [SOT_ID, 64, 256 + 65, EOT_ID]  # 'a', 'b</w>'

@@ -1,5 +1,6 @@
 """Flax-free JAX CLIP (OpenAI ViT CLIP): model, preprocessing, tokenizer, weight conversion."""
 
+from rzjax.clip import checks
 from rzjax.clip.checkpoint import CheckpointError
 from rzjax.clip.config import (
     RANDOM_FIXTURE_LABEL,
@@ -31,7 +32,7 @@ from rzjax.clip.tokenizer import Tokenizer
 
 __all__ = [
     "RANDOM_FIXTURE_LABEL", "CLIPConfig", "CheckpointError", "LoadedCLIP", "Tokenizer",
-    "WeightsUnavailableError", "cache_root", "config_names", "describe", "embed_frames",
+    "WeightsUnavailableError", "cache_root", "checks", "config_names", "describe", "embed_frames",
     "encode_image", "encode_text", "get_config", "image_flops", "init_params", "load", "load_dir",
     "logits", "num_params", "preprocess", "text_flops", "tiny_random",
 ]

@@ -12,12 +12,17 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 
-from rzjax.clip.checkpoint import detect_format, infer_config, state_dict_to_params
+from rzjax.cli_errors import add_debug_flag, run_cli
+from rzjax.clip.checkpoint import IGNORED_KEYS, detect_format, infer_config, state_dict_to_params
 from rzjax.clip.config import describe
 from rzjax.clip.io import (
     TOKENIZER_FILES,
     WEIGHT_FILES,
+    MissingTokenizerWarning,
+    check_finite,
+    load_converted,
     read_state_dict,
     save_converted,
     source_hints,
@@ -45,7 +50,12 @@ def download(repo_id: str, filename: str, revision: str | None = None) -> str:
     """Fetch `filename` and any side files (configs, tokenizer) of `repo_id`; returns its path."""
     from huggingface_hub import hf_hub_download
 
-    path = hf_hub_download(repo_id, filename, revision=revision)
+    try:
+        path = hf_hub_download(repo_id, filename, revision=revision)
+    except Exception as e:  # hub errors are many types (HTTP, offline, gated, not found)
+        raise OSError(f"downloading {filename} from huggingface.co/{repo_id} (revision "
+                      f"{revision or 'main'}) failed: {type(e).__name__}: {e}; check the repo, "
+                      "--filename, --revision and the network") from e
     for side in ("config.json", "open_clip_config.json", *TOKENIZER_FILES[:3]):
         try:
             hf_hub_download(repo_id, side, revision=revision)
@@ -69,6 +79,8 @@ def convert(src: str, out: str, *, name: str | None = None, activation: str | No
     side_dir = os.path.dirname(os.path.abspath(path))
     sd = read_state_dict(path, allow_pickle=allow_pickle)
     fmt = detect_format(sd)
+    # Ignored buffers may hold -inf by design (OpenAI's causal attn_mask).
+    check_finite({k: v for k, v in sd.items() if k not in IGNORED_KEYS}, path)
     hints = source_hints(side_dir)
     if activation:
         hints["activation"] = activation
@@ -79,7 +91,7 @@ def convert(src: str, out: str, *, name: str | None = None, activation: str | No
 
 
 def main(argv=None) -> int:
-    """CLI entry point."""
+    """CLI entry point (raises on errors; `run_cli` turns them into one line)."""
     ap = argparse.ArgumentParser(prog="python -m rzjax.clip.convert", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("src", help="checkpoint file, folder, or hf://owner/repo")
@@ -91,15 +103,27 @@ def main(argv=None) -> int:
                     help="allow reading PyTorch .bin pickles (needs torch; only trusted files)")
     ap.add_argument("--filename", help="weight file inside an hf:// repo")
     ap.add_argument("--revision", help="revision of an hf:// repo (branch, tag, refs/pr/N)")
+    add_debug_flag(ap)
     args = ap.parse_args(argv)
-    out = convert(args.src, args.out, name=args.name, activation=args.activation,
-                  allow_pickle=args.allow_pickle, filename=args.filename, revision=args.revision)
-    from rzjax.clip.io import load_converted
-
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out} is a file; pass a folder path")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MissingTokenizerWarning)
+        out = convert(args.src, args.out, name=args.name, activation=args.activation,
+                      allow_pickle=args.allow_pickle, filename=args.filename,
+                      revision=args.revision)
+    for w in caught:  # one line each, not Python's two-line "file:line: Warning" format
+        if issubclass(w.category, MissingTokenizerWarning):
+            print(f"warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     _, config, meta = load_converted(out)
-    print(f"converted {args.src} ({meta['source']['format']} names) -> {out}: {describe(config)}")
+    tok = meta.get("tokenizer")
+    how = f"tokenizer: {tok}" if tok else "NO tokenizer files: see the warning above"
+    print(f"converted {args.src} ({meta['source']['format']} names) -> {out}: "
+          f"{describe(config)}; {how}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_cli(main))

@@ -10,6 +10,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from rzjax.cli_errors import UserError
 from rzjax.clip.config import CLIPConfig, get_config
 from rzjax.clip.io import WEIGHT_FILES, is_converted, load_converted
 from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
@@ -30,7 +31,7 @@ class LoadedCLIP(NamedTuple):
     tokenizer: Tokenizer
 
 
-class WeightsUnavailableError(RuntimeError):
+class WeightsUnavailableError(UserError, RuntimeError):
     """Weights are neither cached nor downloadable; the message says what to run where."""
 
 

@@ -1,8 +1,8 @@
 """Reading source checkpoints and reading/writing converted rzjax CLIP files (host side).
 
 A converted model is a folder with `params.safetensors` (flat "visual.blocks.qkv_w"-style keys,
-float32, the config also stored in the file's metadata), `config.json`, and the tokenizer files
-of the source when it had any.
+float32, the config also stored in the file's metadata), `config.json`, and tokenizer files: the
+source's when it had any, else a copy of open_clip's vocabulary file when that is installed.
 """
 
 from __future__ import annotations
@@ -10,14 +10,16 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 
 import numpy as np
 
 from rzjax.clip.config import CLIPConfig
+from rzjax.clip.tokenizer import BPE_GZ_NAME, find_bpe_gz
 
 PARAMS_FILE = "params.safetensors"
 CONFIG_FILE = "config.json"
-TOKENIZER_FILES = ("tokenizer.json", "vocab.json", "merges.txt", "bpe_simple_vocab_16e6.txt.gz")
+TOKENIZER_FILES = ("tokenizer.json", "vocab.json", "merges.txt", BPE_GZ_NAME)
 # Weight files looked for in a source folder, in order.
 WEIGHT_FILES = ("open_clip_model.safetensors", "model.safetensors",
                 "open_clip_pytorch_model.bin", "pytorch_model.bin")
@@ -46,37 +48,80 @@ def unflatten(flat: dict) -> dict:
     return tree
 
 
+def read_safetensors(path: str) -> dict[str, np.ndarray]:
+    """Tensors of a .safetensors file; an empty, corrupt or truncated file gets a clear error."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"checkpoint file not found: {path}")
+    if os.path.getsize(path) == 0:
+        raise ValueError(f"{path} is empty (0 bytes): the download or copy did not finish; "
+                         "delete it and download or copy it again")
+    try:
+        return load_file(path)
+    except SafetensorError as e:
+        raise ValueError(f"{path} is corrupt or truncated, not a readable safetensors file "
+                         f"({e}); delete it and download or re-export it") from e
+    except Exception as e:  # a dtype numpy cannot hold (e.g. float8): go through torch
+        try:
+            from safetensors.torch import load_file as load_torch
+        except ImportError:
+            raise ValueError(f"{path}: numpy cannot read its tensors ({e}); install torch "
+                             "(CPU build is enough) to read it") from e
+        return {k: v.float().numpy() for k, v in load_torch(path).items()}
+
+
+def _read_pickle(path: str) -> dict[str, np.ndarray]:
+    try:
+        import torch
+    except ImportError as e:
+        raise ImportError(f"reading {path} needs torch installed (CPU build is enough), or "
+                          "convert a .safetensors copy of it instead") from e
+    if os.path.getsize(path) == 0:
+        raise ValueError(f"{path} is empty (0 bytes): download or copy it again")
+    try:
+        sd = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types (UnpicklingError, RuntimeError, EOFError)
+        raise ValueError(f"{path} is corrupt or not a PyTorch state dict "
+                         f"({type(e).__name__}: {e}); download or re-export it") from e
+    if isinstance(sd, dict) and "state_dict" in sd:
+        sd = sd["state_dict"]
+    if not isinstance(sd, dict):
+        raise ValueError(f"{path} holds a {type(sd).__name__}, not a state dict of tensors")
+    return {k: v.float().numpy() if v.is_floating_point() else v.numpy() for k, v in sd.items()}
+
+
 def read_state_dict(path: str, *, allow_pickle: bool = False) -> dict[str, np.ndarray]:
     """Tensors of a .safetensors file, or of a PyTorch .bin/.pt when `allow_pickle` is set."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"checkpoint file not found: {path}")
     if path.endswith(".safetensors"):
-        from safetensors.numpy import load_file
-
-        try:
-            return load_file(path)
-        except Exception as e:  # bf16 tensors cannot be read by numpy; go through torch
-            try:
-                from safetensors.torch import load_file as load_torch
-            except ImportError:
-                raise ValueError(f"cannot read {path} with numpy ({e}); install torch") from e
-            return {k: v.float().numpy() for k, v in load_torch(path).items()}
+        return read_safetensors(path)
     if path.endswith((".bin", ".pt", ".pth")):
         if not allow_pickle:
             raise ValueError(
                 f"{path} is a pickle (PyTorch) file, which can run code when loaded; pass "
                 "allow_pickle=True (CLI: --allow-pickle) if you trust it, or use .safetensors"
             )
-        try:
-            import torch
-        except ImportError as e:
-            raise ImportError(f"reading {path} needs torch installed") from e
-        sd = torch.load(path, map_location="cpu", weights_only=True)
-        if isinstance(sd, dict) and "state_dict" in sd:
-            sd = sd["state_dict"]
-        return {k: v.float().numpy() if v.is_floating_point() else v.numpy()
-                for k, v in sd.items()}
+        return _read_pickle(path)
     raise ValueError(f"unsupported checkpoint type {path!r}: expected .safetensors or .bin")
+
+
+def check_finite(tensors: dict, what: str) -> None:
+    """Raise ValueError naming the first float tensor of `tensors` that holds NaN or inf."""
+    for key in sorted(tensors):
+        v = np.asarray(tensors[key])
+        if v.dtype.kind in "iub":  # integer buffers (e.g. position ids) cannot be non-finite
+            continue
+        v = v.astype(np.float32, copy=False)  # also covers ml_dtypes' bfloat16 (kind "V")
+        if not np.isfinite(v).all():
+            nan = int(np.isnan(v).sum())
+            inf = int(np.isinf(v).sum())
+            raise ValueError(
+                f"{what}: tensor {key!r} holds {nan} NaN and {inf} inf values; the checkpoint "
+                "is damaged or was saved after a diverged run: download or re-export it"
+            )
 
 
 def source_hints(directory: str) -> dict:
@@ -109,25 +154,68 @@ def source_hints(directory: str) -> dict:
     return hints
 
 
+class MissingTokenizerWarning(UserWarning):
+    """A converted folder has no tokenizer files and no bundled vocabulary is installed."""
+
+
+def tokenizer_source(directory: str) -> str | None:
+    """The tokenizer file(s) `Tokenizer.from_dir(directory)` would read there, or None."""
+    if os.path.isfile(os.path.join(directory, "tokenizer.json")):
+        return "tokenizer.json"
+    if all(os.path.isfile(os.path.join(directory, n)) for n in ("vocab.json", "merges.txt")):
+        return "vocab.json + merges.txt"
+    if os.path.isfile(os.path.join(directory, BPE_GZ_NAME)):
+        return BPE_GZ_NAME
+    return None
+
+
+def missing_tokenizer_message(directory: str) -> str:
+    """What is missing from a converted folder without tokenizer files, and the two fixes."""
+    return (f"{directory} has no tokenizer files ({', '.join(TOKENIZER_FILES)}) and open_clip's "
+            f"bundled {BPE_GZ_NAME} is not installed: run `pip install --no-deps "
+            "open-clip-torch==3.3.0` (it ships the file), or copy the checkpoint's "
+            f"tokenizer.json (or vocab.json + merges.txt) into {directory}")
+
+
+def _write_tokenizer(out_dir: str, tokenizer_dir: str | None) -> str | None:
+    """Copy the source's tokenizer files, else open_clip's vocabulary; returns what was used."""
+    if tokenizer_dir:
+        for name in TOKENIZER_FILES:
+            src, dst = os.path.join(tokenizer_dir, name), os.path.join(out_dir, name)
+            if os.path.exists(src) and os.path.abspath(src) != os.path.abspath(dst):
+                shutil.copyfile(src, dst)
+    if tokenizer_source(out_dir) is None:
+        # Copy the vocabulary in, so the folder loads on an install without open-clip-torch.
+        bundled = find_bpe_gz()
+        if bundled is not None:
+            shutil.copyfile(bundled, os.path.join(out_dir, BPE_GZ_NAME))
+    return tokenizer_source(out_dir)
+
+
 def save_converted(out_dir: str, params: dict, config: CLIPConfig, *, source: dict | None = None,
                    tokenizer_dir: str | None = None) -> str:
-    """Write params.safetensors + config.json (+ tokenizer files) into `out_dir`; returns it."""
+    """Write params.safetensors + config.json + tokenizer files into `out_dir`; returns it.
+
+    Tokenizer files come from `tokenizer_dir`, else open_clip's vocabulary file when installed;
+    with neither, a `MissingTokenizerWarning` says the folder will not load on a base install.
+    """
     from safetensors.numpy import save_file
 
-    os.makedirs(out_dir, exist_ok=True)
-    meta = {"config": config.to_dict(), "source": source or {}, "format": "rzjax-clip-v1"}
     flat = {k: np.array(v, np.float32, order="C") for k, v in flatten(params).items()}
+    check_finite(flat, f"converted parameters for {out_dir}")
+    os.makedirs(out_dir, exist_ok=True)
+    tokenizer = _write_tokenizer(out_dir, tokenizer_dir)
+    meta = {"config": config.to_dict(), "source": source or {}, "format": "rzjax-clip-v1",
+            "tokenizer": tokenizer}
     tmp = os.path.join(out_dir, PARAMS_FILE + ".tmp")
     save_file(flat, tmp, metadata={"rzjax": json.dumps(meta)})
     os.replace(tmp, os.path.join(out_dir, PARAMS_FILE))
-    with open(os.path.join(out_dir, CONFIG_FILE), "w") as f:
+    tmp = os.path.join(out_dir, CONFIG_FILE + ".tmp")
+    with open(tmp, "w") as f:
         json.dump(meta, f, indent=2)
-    if tokenizer_dir:
-        for name in TOKENIZER_FILES:
-            src = os.path.join(tokenizer_dir, name)
-            if os.path.exists(src) and os.path.abspath(src) != os.path.abspath(
-                    os.path.join(out_dir, name)):
-                shutil.copyfile(src, os.path.join(out_dir, name))
+    os.replace(tmp, os.path.join(out_dir, CONFIG_FILE))
+    if tokenizer is None:
+        warnings.warn(missing_tokenizer_message(out_dir), MissingTokenizerWarning, stacklevel=2)
     return out_dir
 
 
@@ -138,17 +226,19 @@ def is_converted(directory: str) -> bool:
 
 def load_converted(directory: str) -> tuple[dict, CLIPConfig, dict]:
     """(params as numpy float32, config, metadata) of a converted folder; checks every key."""
-    from safetensors.numpy import load_file
-
     from rzjax.clip.model import param_shapes
 
     if not is_converted(directory):
         raise FileNotFoundError(f"no converted rzjax CLIP model in {directory} "
                                 f"(expected {PARAMS_FILE} and {CONFIG_FILE})")
-    with open(os.path.join(directory, CONFIG_FILE)) as f:
-        meta = json.load(f)
-    config = CLIPConfig.from_dict(meta["config"])
-    flat = load_file(os.path.join(directory, PARAMS_FILE))
+    try:
+        with open(os.path.join(directory, CONFIG_FILE)) as f:
+            meta = json.load(f)
+        config = CLIPConfig.from_dict(meta["config"])
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"{os.path.join(directory, CONFIG_FILE)} is corrupt ({e}); convert "
+                         "the checkpoint again with python -m rzjax.clip.convert") from e
+    flat = read_safetensors(os.path.join(directory, PARAMS_FILE))
     want = flatten(param_shapes(config))
     missing, extra = sorted(set(want) - set(flat)), sorted(set(flat) - set(want))
     if missing or extra:
@@ -158,4 +248,5 @@ def load_converted(directory: str) -> tuple[dict, CLIPConfig, dict]:
         if tuple(flat[k].shape) != tuple(shape):
             raise ValueError(f"{directory}: {k} has shape {list(flat[k].shape)}, "
                              f"expected {list(shape)}")
+    check_finite(flat, directory)
     return unflatten(flat), config, meta

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rzjax.clip.checks import check_batch, check_tokens
 from rzjax.clip.config import CLIPConfig
 from rzjax.clip.layers import (
     activation_fn,
@@ -132,6 +133,7 @@ def encode_image(params, pixels, config: CLIPConfig, dtype=jnp.float32, *,
             f"encode_image expects normalised float pixels, got dtype {pixels.dtype}; "
             "run rzjax.clip.preprocess (or use embed_frames) on uint8 frames first"
         )
+    check_batch(pixels.shape[0], "images", "encode_image")
     vp = cast_weights(params["visual"], dtype)
     b, g = pixels.shape[0], config.grid
     # Patch embedding as one matmul: cut the image into non-overlapping p x p patches.
@@ -152,8 +154,13 @@ def encode_image(params, pixels, config: CLIPConfig, dtype=jnp.float32, *,
 
 def encode_text(params, tokens, config: CLIPConfig, dtype=jnp.float32, *,
                 attention: str = "auto", unroll: int | bool = 1, normalize: bool = True):
-    """Text embeddings float32[N, E] (L2-normalised) from token ids int[N, context_length]."""
+    """Text embeddings float32[N, E] (L2-normalised) from token ids int[N, context_length].
+
+    Empty batches and (on concrete inputs, not under jit) ids outside [0, vocab_size) raise.
+    """
     _check_impl(attention)
+    if not isinstance(tokens, jax.Array | np.ndarray):
+        tokens = np.asarray(tokens)
     if tokens.ndim != 2 or tokens.shape[1] != config.context_length:
         raise ValueError(
             f"encode_text expects tokens int[N, {config.context_length}], "
@@ -161,6 +168,8 @@ def encode_text(params, tokens, config: CLIPConfig, dtype=jnp.float32, *,
         )
     if not jnp.issubdtype(tokens.dtype, jnp.integer):
         raise TypeError(f"encode_text expects integer token ids, got dtype {tokens.dtype}")
+    check_batch(tokens.shape[0], "texts", "encode_text")
+    check_tokens(tokens, config.vocab_size)  # concrete inputs only (see rzjax.clip.checks)
     tp = cast_weights(params["text"], dtype)
     x = jnp.take(tp["token_emb"], tokens, axis=0) + tp["pos_emb"]
     x = transformer(
@@ -186,7 +195,11 @@ def logits(params, image_emb, text_emb):
 
 
 def embed_frames(params, frames, config: CLIPConfig, dtype=jnp.float32, **kwargs):
-    """preprocess + encode_image: uint8/float[0,1] frames [B, H, W, 3] -> float32[B, E]."""
+    """preprocess + encode_image: uint8/float[0,1] frames [B, H, W, 3] -> float32[B, E].
+
+    Float frames outside [0, 1] raise ValueError when concrete (the check is skipped under
+    jit/vmap, where the values are unknown); uint8 frames are always accepted.
+    """
     return encode_image(params, preprocess(frames, config), config, dtype, **kwargs)
 
 

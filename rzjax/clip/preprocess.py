@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from rzjax.clip.checks import check_batch, check_frames
 from rzjax.clip.config import CLIP_MEAN, CLIP_STD, CLIPConfig
 
 
@@ -40,8 +41,13 @@ def _resample_axis(x, axis: int, new_len: int, offset: int, out_len: int, as_uin
 
 
 def preprocess(frames, config: CLIPConfig):
-    """uint8 or float-in-[0,1] frames [B, H, W, 3] (or one [H, W, 3]) -> float32[B, S, S, 3]."""
-    frames = jnp.asarray(frames)
+    """uint8 or float-in-[0,1] frames [B, H, W, 3] (or one [H, W, 3]) -> float32[B, S, S, 3].
+
+    Float frames outside [0, 1] and empty batches raise ValueError; the value check runs only
+    on concrete inputs (NumPy, or jax arrays outside jit/vmap), see `rzjax.clip.checks`.
+    """
+    if not isinstance(frames, jax.Array | np.ndarray):
+        frames = np.asarray(frames)
     if frames.ndim == 3:
         frames = frames[None]
     if frames.ndim != 4 or frames.shape[-1] != 3:
@@ -49,6 +55,9 @@ def preprocess(frames, config: CLIPConfig):
             f"preprocess expects RGB frames [B, H, W, 3] or [H, W, 3] (NHWC), "
             f"got shape {tuple(frames.shape)}"
         )
+    check_batch(frames.shape[0], "frames", "preprocess")
+    check_frames(frames)  # on the host copy when given one: no device round trip
+    frames = jnp.asarray(frames)
     if frames.dtype == jnp.uint8:
         x, as_uint8 = frames.astype(jnp.float32), True
     elif jnp.issubdtype(frames.dtype, jnp.floating):

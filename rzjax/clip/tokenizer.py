@@ -13,6 +13,7 @@ import importlib.util
 import json
 import os
 import re
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -172,6 +173,10 @@ class Tokenizer:
             gz = os.path.join(directory, BPE_GZ_NAME)
             if os.path.exists(gz):
                 return cls.from_bpe_gz(gz, context_length)
+            if find_bpe_gz() is None:
+                from rzjax.clip.io import missing_tokenizer_message
+
+                raise FileNotFoundError(missing_tokenizer_message(directory))
         return cls.from_bpe_gz(None, context_length)
 
     def encode(self, text: str) -> list[int]:
@@ -181,12 +186,22 @@ class Tokenizer:
         return self._backend.encode(clean_text(text), add_special_tokens=False).ids
 
     def __call__(self, texts: Sequence[str] | str) -> np.ndarray:
-        """int32[N, context_length]: SOT, ids, EOT, zero padding; too long -> cut, EOT kept last."""
+        """int32[N, context_length]: SOT, ids, EOT, zero padding; too long -> cut (warns)."""
         if isinstance(texts, str):
             texts = [texts]
+        texts = list(texts)
+        if not texts:
+            raise ValueError("tokenizer got an empty list of texts; pass at least one string")
         out = np.zeros((len(texts), self.context_length), np.int32)
+        room = self.context_length - 2  # SOT and EOT take two of the positions
         for i, text in enumerate(texts):
-            ids = [SOT_ID, *self.encode(text)][: self.context_length - 1] + [EOT_ID]
+            body = self.encode(text)
+            if len(body) > room:
+                short = text if len(text) <= 60 else text[:57] + "..."
+                warnings.warn(f"text {short!r} has {len(body)} tokens, more than CLIP's "
+                              f"{room} (context {self.context_length}): truncated to the first "
+                              f"{room}; shorten it so the model sees all of it", stacklevel=2)
+            ids = [SOT_ID, *body[:room], EOT_ID]
             out[i, : len(ids)] = ids
         return out
 

@@ -1,6 +1,6 @@
 """In-graph batched renderer for MuJoCo/MJX scenes, pure JAX (see docs/render.md)."""
 
-from rzjax.render.camera import Camera, lookat_camera
+from rzjax.render.camera import Camera, check_resolution, lookat_camera
 from rzjax.render.options import MAX_RESOLUTION, RenderOptions
 from rzjax.render.render import RenderOutput, render, render_batch
 from rzjax.render.scene import Scene, build_scene
@@ -13,6 +13,7 @@ __all__ = [
     "RenderOutput",
     "Scene",
     "build_scene",
+    "check_resolution",
     "lookat_camera",
     "render",
     "render_batch",

@@ -9,6 +9,10 @@ R_BASES = ("difference", "potential")
 MODES = ("dense+zero", "zero")
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
 CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
+# Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
+# renders one frame per reward step, so bigger frames only cost memory (10000 px ran out of it
+# after a long compile); refusing them in the config fails before anything is built.
+MAX_RESOLUTION = 2048
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,7 +37,8 @@ class RewardZeroConfig:
       mode: "dense+zero" adds w*R to the env reward, "zero" uses R alone.
       interval: the potential is recomputed every ``interval`` env steps (global counter) and
         held in between; the paper used 25 (ablation 50); 1 is our default.
-      resolution: render size (square) fed to CLIP; None = the CLIP model's input size.
+      resolution: render size (square) fed to CLIP; None = the CLIP model's input size; at
+        most ``MAX_RESOLUTION`` (2048).
       clip_dtype: CLIP compute dtype; "auto" = bfloat16 on GPU, float32 elsewhere.
       clip_attention: CLIP attention kernel ("auto" = on GPU in bf16 the fused Pallas kernel
         up to 256 tokens and cuDNN beyond, else XLA; or "xla", "cudnn", "pallas"; docs/clip.md).
@@ -77,9 +82,14 @@ class RewardZeroConfig:
         check(self.beta >= 0, f"beta={self.beta} must be >= 0")
         check(isinstance(self.interval, int) and self.interval >= 1,
               f"interval={self.interval!r} must be an int >= 1")
-        res_ok = isinstance(self.resolution, int) and self.resolution >= 8
+        res_ok = (isinstance(self.resolution, int) and not isinstance(self.resolution, bool)
+                  and self.resolution >= 8)
         check(self.resolution is None or res_ok,
               f"resolution={self.resolution!r} must be None or an int >= 8")
+        check(self.resolution is None or self.resolution <= MAX_RESOLUTION,
+              f"resolution={self.resolution} exceeds the limit of {MAX_RESOLUTION} pixels per "
+              "side (rzjax.reward.config.MAX_RESOLUTION); CLIP resizes frames to its 224 px "
+              "input, so use None (the model's size) or a few hundred pixels")
         chunk_ok = isinstance(self.chunk_size, int) and self.chunk_size >= 1
         check(self.chunk_size is None or chunk_ok,
               f"chunk_size={self.chunk_size!r} must be None or an int >= 1")

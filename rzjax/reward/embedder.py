@@ -81,6 +81,8 @@ class ClipEmbedder:
     def embed_text(self, sentences: Sequence[str]) -> np.ndarray:
         """Host: tokenize and encode the sentences once."""
         tokens = np.asarray(self._tokenizer(list(sentences)), np.int32)
+        # Checked here: inside the jit below the ids are tracers and cannot be checked.
+        self._clip.checks.check_tokens(tokens, self._config.vocab_size)
         return np.asarray(jax.jit(self.embed_tokens)(tokens), np.float32)
 
 

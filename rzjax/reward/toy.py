@@ -124,6 +124,9 @@ class PointMass(Env):
 
     def render_fn(self, height: int = 32, width: int = 32):
         """A pure ``mjx.Data -> uint8[H, W, 3]`` top view: a bright disc on a grey floor."""
+        from rzjax.render import check_resolution  # same size limit as the real renderer
+
+        check_resolution(height, width)
         ys, xs = jnp.meshgrid(
             jnp.linspace(0.4, -0.4, height), jnp.linspace(-0.4, 0.4, width), indexing="ij"
         )
