@@ -36,7 +36,7 @@ def detect_format(sd: dict) -> str:
     raise CheckpointError(
         "unrecognised CLIP checkpoint: neither 'visual.conv1.weight' (OpenAI/open_clip) nor "
         "'vision_model.embeddings.patch_embedding.weight' (transformers) is present; first keys: "
-        f"{sorted(sd)[:8]}"
+        f"{sorted(sd)[:8]}; pass a CLIP ViT checkpoint (OpenAI/open_clip or transformers)"
     )
 
 

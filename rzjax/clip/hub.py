@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 
 from rzjax.cli_errors import UserError
 from rzjax.clip.config import CLIPConfig, get_config
-from rzjax.clip.io import WEIGHT_FILES, is_converted, load_converted
+from rzjax.clip.io import WEIGHT_FILES, MissingTokenizerWarning, is_converted, load_converted
 from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
 
 # Default sources: open_clip's `openai` tags point at these timm repos (OpenAI key names).
@@ -96,7 +97,9 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
     try:
         # OpenAI weights are always QuickGELU, whatever a repo's side config claims.
         official = repo_id == DEFAULT_SOURCES[name]
-        convert(path, tmp, name=name, activation="quick_gelu" if official else None)
+        with warnings.catch_warnings():  # load_dir below raises the clearer error for it
+            warnings.simplefilter("ignore", MissingTokenizerWarning)
+            convert(path, tmp, name=name, activation="quick_gelu" if official else None)
         if not is_converted(target):  # another process may have finished first
             os.replace(tmp, target)
     finally:
