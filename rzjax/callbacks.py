@@ -8,29 +8,22 @@ tqdm bar with the latest success rate. Each works alone, so a notebook can pick 
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import sys
+import time
 from typing import Any
 
 from rzjax.experiment import Callback, TrainResult
+from rzjax.run_folder import ResumePoint, atomic_write_json
 
-__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "latest_checkpoint"]
-
-
-def latest_checkpoint(ckpt_dir: str) -> tuple[str | None, int]:
-    """(path, step) of the newest ``<step:012d>`` checkpoint folder, or (None, 0)."""
-    if not os.path.isdir(ckpt_dir):
-        return None, 0
-    steps = sorted(int(d) for d in os.listdir(ckpt_dir) if d.isdigit())
-    if not steps:
-        return None, 0
-    return os.path.join(ckpt_dir, f"{steps[-1]:012d}"), steps[-1]
+__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "run_metadata"]
 
 
 def run_metadata(run: dict[str, Any]) -> dict[str, Any]:
-    """The JSON-able description of a run (config, reward model, devices)."""
+    """The JSON-able description of a run (config, goal sentences, code version, devices)."""
     import jax
+
+    from rzjax.run_folder import code_version
 
     cfg = run["config"]
     return {"task": cfg.task, "reward": cfg.reward_mode, "seed": cfg.seed,
@@ -38,39 +31,54 @@ def run_metadata(run: dict[str, Any]) -> dict[str, Any]:
             "reward_zero": dataclasses.asdict(cfg.reward) if cfg.reward is not None else None,
             "task_overrides": dict(cfg.task_overrides), "clip": cfg.clip,
             "goal": list(cfg.goal) or [getattr(run["env"], "goal", "")],
-            "resumed_from": run["restore"], "devices": [str(d) for d in jax.devices()]}
+            "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
 
 
 class RunFolder(Callback):
-    """metadata.json, metrics.csv + TensorBoard (every row), final.json and plots at the end."""
+    """metadata.json, metrics.csv + TensorBoard (every row), final.json and plots at the end.
 
-    def __init__(self, out_dir: str, *, resume: bool = False):
+    ``start`` is the ``rzjax.run_folder.prepare`` result: a resumed run keeps its recorded
+    metadata (plus a ``resumes`` entry) and its metrics rows up to the checkpoint.
+    """
+
+    def __init__(self, out_dir: str, start: ResumePoint | None = None):
         self.out_dir = os.path.abspath(out_dir)
-        self.resume = resume
+        self.start = start or ResumePoint(None, 0, [], None)
         self.logger = None
+        self.metadata: dict[str, Any] = {}
         self.tag = ""
 
     def on_start(self, run: dict[str, Any]) -> None:
-        """Open the run folder's logger and write metadata.json."""
+        """Write metadata.json (atomically) and open the logger with the kept rows."""
         from rzjax.logging_utils import RunLogger
 
         self.tag = run["tag"]
-        self.logger = RunLogger(self.out_dir, run_metadata(run), resume=self.resume)
+        meta = run_metadata(run)
+        if self.start.metadata is not None:  # resumed: the recorded config stays the record
+            resumes = list(self.start.metadata.get("resumes", []))
+            resumes.append({"from": self.start.checkpoint, "step": self.start.step,
+                            "num_timesteps": meta["ppo"]["num_timesteps"],
+                            "code_version": meta["code_version"], "date": time.strftime("%F %T")})
+            meta = {**self.start.metadata, "resumes": resumes}
+        self.metadata = meta
+        os.makedirs(self.out_dir, exist_ok=True)
+        atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
+        header = (f"task={meta['task']} reward={meta['reward']} seed={meta['seed']} "
+                  f"reward_model={meta['reward_model']}")
+        self.logger = RunLogger(self.out_dir, header, self.start.rows)
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Append the row to metrics.csv and TensorBoard."""
-        step = int(row["step"])
-        self.logger.log(step, {k: v for k, v in row.items() if k != "step"})
+        self.logger.log(int(row["step"]), {k: v for k, v in row.items() if k != "step"})
 
     def on_end(self, result: TrainResult) -> None:
         """Write final.json and the run's plots; close TensorBoard."""
         from rzjax import plots
 
-        meta = self.logger.metadata
+        meta = self.metadata
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
                  "reward": meta["reward"], "seed": meta["seed"]}
-        with open(os.path.join(self.out_dir, "final.json"), "w") as f:
-            json.dump(final, f, indent=2)
+        atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()
 
@@ -81,6 +89,7 @@ class Checkpointer(Callback):
     def __init__(self, ckpt_dir: str):
         self.ckpt_dir = os.path.abspath(ckpt_dir)  # orbax refuses relative paths
         self._config = None
+        self.last: str | None = None  # the newest checkpoint written by this run
 
     def on_start(self, run: dict[str, Any]) -> None:
         """Build the network config stored beside every checkpoint."""
@@ -97,6 +106,7 @@ class Checkpointer(Callback):
         from brax.training import checkpoint as brax_ckpt
 
         brax_ckpt.save(self.ckpt_dir, step, params, self._config)
+        self.last = os.path.join(self.ckpt_dir, f"{step:012d}")
 
 
 class ProgressBar(Callback):

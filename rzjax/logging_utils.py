@@ -1,31 +1,34 @@
-"""Run logging: a CSV that is rewritten as columns appear, TensorBoard, run metadata."""
+"""Run logging: metrics.csv (rewritten atomically as columns appear) and TensorBoard."""
 
 from __future__ import annotations
 
 import csv
-import json
+import io
 import math
 import os
 from typing import Any
 
+from rzjax.run_folder import atomic_write
+
 
 class RunLogger:
-    """Collects one row per evaluation; writes ``metrics.csv``, TensorBoard and metadata."""
+    """Collects one row per evaluation; writes ``metrics.csv`` and TensorBoard.
 
-    def __init__(self, out_dir: str, metadata: dict[str, Any], *, resume: bool = False):
+    ``rows`` are earlier rows to keep (a resumed run's rows up to its checkpoint); ``header``
+    is the CSV's comment line (task, reward, seed, reward model).
+    """
+
+    def __init__(self, out_dir: str, header: str, rows: list[dict[str, float]] | None = None):
         os.makedirs(out_dir, exist_ok=True)
         self.out_dir = out_dir
-        self.metadata = metadata
-        self.rows: list[dict[str, float]] = []
+        self.header = header
+        self.rows: list[dict[str, float]] = list(rows or [])
         self.csv_path = os.path.join(out_dir, "metrics.csv")
-        if resume and os.path.exists(self.csv_path):
-            self.rows = read_csv(self.csv_path)
-        with open(os.path.join(out_dir, "metadata.json"), "w") as f:
-            json.dump(metadata, f, indent=2, default=str)
         from tensorboardX import SummaryWriter  # local: heavy import
 
         self._tb = SummaryWriter(os.path.join(out_dir, "tb"))
-        self._tb.add_text("metadata", json.dumps(metadata, indent=2, default=str), 0)
+        self._tb.add_text("run", header, 0)
+        self._write_csv()
 
     def log(self, step: int, metrics: dict[str, Any]) -> dict[str, float]:
         """Append a row (floats only) and flush CSV + TensorBoard."""
@@ -45,13 +48,12 @@ class RunLogger:
 
     def _write_csv(self):
         cols = ["step"] + sorted({k for r in self.rows for k in r} - {"step"})
-        with open(self.csv_path, "w", newline="") as f:
-            label = self.metadata.get("reward_model", "")
-            f.write(f"# task={self.metadata.get('task')} reward={self.metadata.get('reward')} "
-                    f"seed={self.metadata.get('seed')} reward_model={label}\n")
-            w = csv.DictWriter(f, fieldnames=cols, restval="")
-            w.writeheader()
-            w.writerows(self.rows)
+        buf = io.StringIO()
+        buf.write(f"# {self.header}\n")
+        w = csv.DictWriter(buf, fieldnames=cols, restval="")
+        w.writeheader()
+        w.writerows(self.rows)
+        atomic_write(self.csv_path, buf.getvalue())
 
     def close(self):
         """Flush and close TensorBoard."""
@@ -59,10 +61,21 @@ class RunLogger:
 
 
 def read_csv(path: str) -> list[dict[str, float]]:
-    """Rows of a ``metrics.csv`` written by ``RunLogger`` (comment line skipped)."""
+    """Rows of a ``metrics.csv`` written by ``RunLogger``; a damaged row raises ValueError."""
     with open(path) as f:
         lines = [ln for ln in f if not ln.startswith("#")]
+    reader = csv.DictReader(lines)
     rows = []
-    for r in csv.DictReader(lines):
-        rows.append({k: float(v) for k, v in r.items() if v not in ("", None)})
+    for n, r in enumerate(reader, start=2):
+        if None in r or None in r.values():
+            raise ValueError(f"{path}: row {n} has {'more' if None in r else 'fewer'} fields "
+                             f"than the header (a damaged file); delete the row or the run")
+        try:
+            row = {k: float(v) for k, v in r.items() if v != ""}
+        except ValueError as e:
+            raise ValueError(f"{path}: row {n} is damaged ({e}); delete the row or the run") \
+                from e
+        if "step" not in row:
+            raise ValueError(f"{path}: row {n} has no step (a damaged file)")
+        rows.append(row)
     return rows

@@ -137,12 +137,10 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
                                                 episode_length)
         if step > 0:
             _check_finite(params, "policy/value parameters", offset + step)
+            state["pending"] = (offset + step, params)  # saved once its row is logged
         stats = summarize(state["evaluator"](params, eval_key))
         state["eval"] = {f"eval/{k}": v for k, v in stats.items()}
-        if step > 0:
-            for cb in callbacks:
-                cb.on_params(offset + step, params)
-        elif restore_path is None:
+        if step == 0 and restore_path is None:
             emit(0, state["eval"])
 
     def progress_fn(step, metrics):
@@ -158,6 +156,12 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
                     "stopped (check the reward weights and scales)")
         emit(offset + step, {**state["eval"], **state["episode"], **metrics,
                              "env_steps_per_s": metrics.get("training/sps", float("nan"))})
+        # A checkpoint is written only after its metrics row, so a run cut in between
+        # resumes from an older checkpoint and drops the newer rows: no row is ever missing.
+        if state.get("pending") is not None:
+            pstep, params = state.pop("pending")
+            for cb in callbacks:
+                cb.on_params(pstep, params)
 
     make_policy, params, _ = ppo_train.train(
         env, **{**ppo.brax_kwargs(), "num_timesteps": remaining},

@@ -4,14 +4,27 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
 
+from rzjax.cli_errors import add_debug_flag
+from rzjax.cli_errors import run_cli as run_with_one_line_errors
 from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
 from rzjax.reward.config import CLIP_ATTENTION, CLIP_DTYPES, RewardZeroConfig
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite float (NaN and inf are refused at the door)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+    return value
 
 
 def _task_names() -> list[str]:
@@ -37,13 +50,13 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     g = p.add_argument_group("Reward-Zero")
     g.add_argument("--potential", default="clip_direct", choices=["clip_direct", "vlmrm",
                                                                    "oracle"])
-    g.add_argument("--alpha", type=float, default=0.7, help="CLIP-direct goal weight")
-    g.add_argument("--beta", type=float, default=0.1,
+    g.add_argument("--alpha", type=finite_float, default=0.7, help="CLIP-direct goal weight")
+    g.add_argument("--beta", type=finite_float, default=0.1,
                    help="completion bonus (paper experiments 0.1; method section 0.5)")
-    g.add_argument("--tau", type=float, default=0.7)
-    g.add_argument("--k", type=float, default=10.0)
+    g.add_argument("--tau", type=finite_float, default=0.7)
+    g.add_argument("--k", type=finite_float, default=10.0)
     g.add_argument("--interval", type=int, default=1, help="recompute Phi every N steps")
-    g.add_argument("--weight", type=float, default=1.0, help="w in r_env + w*R")
+    g.add_argument("--weight", type=finite_float, default=1.0, help="w in r_env + w*R")
     g.add_argument("--r-base", default="difference", choices=["difference", "potential"])
     g.add_argument("--resolution", type=int, default=None,
                    help="render size fed to CLIP (default: the model's input size)")
@@ -52,7 +65,7 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     g.add_argument("--goal", action="append", default=[],
                    help="goal sentence (repeat for a prompt ensemble; default: the task's)")
     g.add_argument("--baseline-prompt", action="append", default=[], help="VLM-RM baseline")
-    g.add_argument("--vlmrm-alpha", type=float, default=0.5)
+    g.add_argument("--vlmrm-alpha", type=finite_float, default=0.5)
     g.add_argument("--clip-dtype", default="auto", choices=CLIP_DTYPES)
     g.add_argument("--clip-attention", default="auto", choices=CLIP_ATTENTION,
                    help="CLIP attention kernel (auto: the fused Pallas kernel on GPU in bf16 "
@@ -64,9 +77,9 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
     q.add_argument("--num-minibatches", type=int, default=None)
     q.add_argument("--batch-size", type=int, default=None)
     q.add_argument("--updates-per-batch", type=int, default=None)
-    q.add_argument("--learning-rate", type=float, default=None)
-    q.add_argument("--entropy-cost", type=float, default=None)
-    q.add_argument("--discounting", type=float, default=None)
+    q.add_argument("--learning-rate", type=finite_float, default=None)
+    q.add_argument("--entropy-cost", type=finite_float, default=None)
+    q.add_argument("--discounting", type=finite_float, default=None)
     q.add_argument("--num-evals", type=int, default=None, help="evaluations (= epochs + 1)")
     q.add_argument("--epoch-eval-envs", type=int, default=None,
                    help="eval envs after every epoch")
@@ -74,7 +87,10 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
                    help="policy and value MLP hidden sizes")
     o = p.add_argument_group("output")
     o.add_argument("--out", default=None, help="output folder (default runs/<task>)")
-    o.add_argument("--resume", action="store_true", help="continue from the newest checkpoint")
+    o.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its newest good checkpoint")
+    o.add_argument("--overwrite", action="store_true",
+                   help="clear an earlier run in the run folder first")
     o.add_argument("--eval-envs", type=int, default=64, help="envs of the final evaluation")
     o.add_argument("--no-train-metrics", action="store_true",
                    help="skip the per-update host callback with training-episode metrics")
@@ -83,6 +99,7 @@ def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.Ar
                    help="JAX persistent compilation cache (later seeds / reruns skip XLA compile)")
     o.add_argument("--distributed", action="store_true",
                    help="call jax.distributed.initialize() first (multi-host)")
+    add_debug_flag(o)
     return p
 
 
@@ -110,6 +127,11 @@ def configs_from_args(
         raise ValueError(f"--steps must be >= 1, got {ppo.num_timesteps}")
     if args.eval_envs < 1:
         raise ValueError(f"--eval-envs must be >= 1, got {args.eval_envs}")
+    if len(set(args.seeds)) != len(args.seeds):
+        raise ValueError(f"--seeds {' '.join(map(str, args.seeds))} repeats a seed; "
+                         "each seed is one run folder")
+    if any(not g.strip() for g in args.goal):
+        raise ValueError("--goal must be a non-empty sentence")
     if args.out is None:
         args.out = f"runs/{args.task}"
     rz = RewardZeroConfig(
@@ -142,7 +164,21 @@ def run_dir(out: str, config: ExperimentConfig) -> str:
 
 
 def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[str]) -> int:
-    """Parse flags, train every requested run with the CLI callbacks, plot a comparison."""
+    """Parse flags, train every requested run; user errors end in one line (``--debug``:
+    traceback), Ctrl-C in one line naming the last checkpoint."""
+    progress: dict = {"checkpointer": None}
+
+    def last_checkpoint() -> str:
+        ck = progress["checkpointer"]
+        if ck is None or ck.last is None:
+            return "no checkpoint was written by this run"
+        return f"last checkpoint {ck.last} (continue with --resume)"
+
+    return run_with_one_line_errors(lambda a: _run(a, clip_names, modes, progress), argv,
+                                    on_interrupt=last_checkpoint)
+
+
+def _run(argv, clip_names, modes, progress) -> int:
     from rzjax.ppo_config import ppo_config
 
     parser = build_parser(clip_names, modes)
@@ -161,6 +197,7 @@ def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[s
     except ValueError as e:
         parser.error(str(e))
     from rzjax import callbacks as cbs
+    from rzjax import run_folder
     from rzjax import train as tr
 
     clip = None
@@ -181,18 +218,25 @@ def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[s
     print(f"rzjax.train task={args.task} reward={'/'.join(modes_run)} "
           f"reward_model={'/'.join(sorted(labels)) or 'none'} seeds={args.seeds} "
           f"devices={jax.device_count()}")
-    results: dict[str, list] = {m: [] for m in modes_run}
-    for config in configs:
+    env = tr.make_env(args.task)
+    starts = []
+    for config in configs:  # every folder is checked before any training starts
         out_dir = run_dir(args.out, config)
         if jax.process_index() > 0:  # multi-host: every process logs into its own folder
             out_dir = os.path.join(out_dir, f"process{jax.process_index()}")
-        restore = cbs.latest_checkpoint(os.path.join(out_dir, "checkpoints")) if args.resume \
-            else (None, 0)
-        callbacks = [cbs.RunFolder(out_dir, resume=args.resume),
-                     cbs.Checkpointer(os.path.join(out_dir, "checkpoints"))]
+        meta = cbs.run_metadata({"config": config, "env": env, "reward_model": tr.reward_label(
+            config, next(iter(labels), ""))})
+        starts.append((out_dir, run_folder.prepare(out_dir, meta, resume=args.resume,
+                                                   overwrite=args.overwrite)))
+    results: dict[str, list] = {m: [] for m in modes_run}
+    for config, (out_dir, start) in zip(configs, starts, strict=True):
+        ckpt = cbs.Checkpointer(os.path.join(out_dir, "checkpoints"))
+        progress["checkpointer"] = ckpt
+        callbacks = [cbs.RunFolder(out_dir, start), ckpt]
         if not args.no_progress and jax.process_index() == 0:
             callbacks.append(cbs.ProgressBar())
-        res = tr.train(config, callbacks, clip_model=clip, restore=restore)
+        res = tr.train(config, callbacks, env=env, clip_model=clip,
+                       restore=(start.checkpoint, start.step))
         results[config.reward_mode].append(res)
     if len(configs) > 1:
         from rzjax import plots
@@ -202,7 +246,6 @@ def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[s
         path = plots.plot_compare({m: [r.metrics for r in rs] for m, rs in results.items()},
                                   os.path.join(args.out, "compare.png"), title)
         summary = {m: [r.final_eval for r in rs] for m, rs in results.items()}
-        with open(os.path.join(args.out, "compare_summary.json"), "w") as f:
-            json.dump(summary, f, indent=2)
+        run_folder.atomic_write_json(os.path.join(args.out, "compare_summary.json"), summary)
         print(f"comparison plot: {path}")
     return 0
