@@ -53,13 +53,14 @@ class RunFolder(Callback):
         from rzjax.logging_utils import RunLogger
 
         self.tag = run["tag"]
-        meta = run_metadata(run)
+        meta = {**run_metadata(run), "resumed_from": None}
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
                             "num_timesteps": meta["ppo"]["num_timesteps"],
                             "code_version": meta["code_version"], "date": time.strftime("%F %T")})
-            meta = {**self.start.metadata, "resumes": resumes}
+            meta = {**self.start.metadata, "resumes": resumes,
+                    "resumed_from": self.start.checkpoint}
         self.metadata = meta
         os.makedirs(self.out_dir, exist_ok=True)
         atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
