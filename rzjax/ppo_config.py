@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Callable
 
 ACTIVATIONS = ("swish", "tanh", "relu", "elu")
@@ -88,6 +89,10 @@ class PPOConfig:
                                    ("noise_std_type", self.noise_std_type, NOISE_STD_TYPES)):
             if value not in valid:
                 raise ValueError(f"{name}={value!r} is not one of {', '.join(valid)}")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"{f.name}={v} must be a finite number")
         if self.num_resets_per_eval < 0:
             raise ValueError(f"num_resets_per_eval={self.num_resets_per_eval} must be >= 0")
         bs, mb, n = self.resolved_batch_size, self.num_minibatches, self.num_envs

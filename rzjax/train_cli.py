@@ -27,6 +27,14 @@ def finite_float(text: str) -> float:
     return value
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block) and exit with code 2."""
+
+    def error(self, message: str):
+        """Print ``prog: error: message (see --help)`` and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def _task_names() -> list[str]:
     from rzjax.ppo_config import names
 
@@ -35,7 +43,7 @@ def _task_names() -> list[str]:
 
 def build_parser(clip_names: Sequence[str], modes: Sequence[str]) -> argparse.ArgumentParser:
     """The argument parser (defaults: the task's PPO config and the paper's shaping values)."""
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m rzjax.train",
         description="Brax PPO with dense, Reward-Zero or dense + Reward-Zero rewards.")
     p.add_argument("--task", default="push_cube", choices=_task_names(),

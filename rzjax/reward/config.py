@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
@@ -78,6 +79,9 @@ class RewardZeroConfig:
               f"clip_attention={self.clip_attention!r}, valid: {CLIP_ATTENTION}")
         check(0.0 <= self.alpha <= 1.0, f"alpha={self.alpha} must be in [0, 1]")
         check(0.0 <= self.vlmrm_alpha <= 1.0, f"vlmrm_alpha={self.vlmrm_alpha} must be in [0, 1]")
+        for name in ("alpha", "vlmrm_alpha", "beta", "tau", "k", "weight"):
+            check(math.isfinite(getattr(self, name)),
+                  f"{name}={getattr(self, name)} must be a finite number")
         check(self.k > 0, f"k={self.k} must be > 0")
         check(self.beta >= 0, f"beta={self.beta} must be >= 0")
         check(isinstance(self.interval, int) and self.interval >= 1,
