@@ -280,8 +280,8 @@ def main(argv: list[str] | None = None) -> int:
         os.makedirs(os.path.join(args.out, "runs"), exist_ok=True)
         for task in args.tasks:
             for variant in variants:
-                for reward in args.rewards:
-                    for seed in args.seeds:
+                for seed in args.seeds:  # seed-major: a cut-short call keeps balanced groups
+                    for reward in args.rewards:
                         name = f"{task}__{variant[0]}__{reward.replace('+', '_')}__seed{seed}"
                         path = os.path.join(args.out, "runs", name + ".json")
                         rec = run_one(task, variant, reward, seed, args, path)

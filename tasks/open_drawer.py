@@ -83,8 +83,10 @@ class OpenDrawerConfig(TaskConfig):
     cabinet_size: tuple[float, float, float] = (0.42, 0.56, 0.55)  # depth, width, height
     drawer_height: float = 0.16  # height of the drawer front
     drawer_travel: float = 0.26
-    drawer_damping: float = 1.0
-    drawer_frictionloss: float = 0.0  # dry friction of the slide (N)
+    # A frictionless, lightly damped slide let one random flick coast the drawer open (3.3 % of
+    # 300 random-action episodes, CPU MuJoCo); 5 N dry friction and 10 N s/m make it 0/300.
+    drawer_damping: float = 10.0
+    drawer_frictionloss: float = 5.0  # dry friction of the slide (N)
     drawer_mass: float = 1.5
     robot_init_qpos_noise: float = 0.02
     handle_dx_range: tuple[float, float] = (0.52, 0.62)  # handle x minus the robot base x
