@@ -210,11 +210,14 @@ def plot_task(task: str, groups: dict[str, list[dict]], path: str) -> str:
     axes = fig.subplots(1, 2)
     for label, runs in groups.items():
         for ax, xkey in zip(axes, ("step", "train_s"), strict=True):
-            n = min(len(r["rows"]) for r in runs)
-            x = np.mean([[row[xkey] for row in r["rows"][:n]] for r in runs], axis=0)
-            y = np.asarray([[row.get("eval/success_once", np.nan) for row in r["rows"][:n]]
-                            for r in runs])
-            m, s = y.mean(0), y.std(0)
+            # runs cut short are shorter: pad with NaN, average what each evaluation has
+            n = max(len(r["rows"]) for r in runs)
+            pad = [[np.nan] * (n - len(r["rows"])) for r in runs]
+            x = np.nanmean([[row[xkey] for row in r["rows"]] + p for r, p in
+                            zip(runs, pad, strict=True)], axis=0)
+            y = np.asarray([[row.get("eval/success_once", np.nan) for row in r["rows"]] + p
+                            for r, p in zip(runs, pad, strict=True)])
+            m, s = np.nanmean(y, 0), np.nanstd(y, 0)
             line, = ax.plot(x, m, label=f"{label} ({len(runs)} seeds)")
             ax.fill_between(x, m - s, m + s, color=line.get_color(), alpha=0.2)
     axes[0].set_xlabel("env steps")
@@ -267,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--potential", default="oracle", choices=["oracle", "clip_direct"])
     p.add_argument("--interval", type=int, default=1, help="Reward-Zero interval")
     p.add_argument("--clip", default="ViT-B-32")
+    p.add_argument("--order", default="seed", choices=["seed", "reward"],
+                   help="run order: seed-major or reward-major")
     p.add_argument("--shared-gpu", action="store_true",
                    help="mark the runs' timings as measured on a shared card")
     p.add_argument("--out", default="results/learning")
@@ -278,10 +283,13 @@ def main(argv: list[str] | None = None) -> int:
         p.error(str(e))
     if not args.summarize:
         os.makedirs(os.path.join(args.out, "runs"), exist_ok=True)
+        # seed-major (default): a cut-short call keeps balanced groups; reward-major finishes
+        # every seed of the first reward first
+        order = ([(s, r) for s in args.seeds for r in args.rewards] if args.order == "seed"
+                 else [(s, r) for r in args.rewards for s in args.seeds])
         for task in args.tasks:
             for variant in variants:
-                for seed in args.seeds:  # seed-major: a cut-short call keeps balanced groups
-                    for reward in args.rewards:
+                for seed, reward in order:
                         name = f"{task}__{variant[0]}__{reward.replace('+', '_')}__seed{seed}"
                         path = os.path.join(args.out, "runs", name + ".json")
                         rec = run_one(task, variant, reward, seed, args, path)
