@@ -55,8 +55,9 @@ def main() -> int:
         return subprocess.call([sys.executable, *sys.argv], env=env)
     import jax
 
+    from rzjax.experiment import ExperimentConfig
     from rzjax.ppo_config import ppo_config
-    from rzjax.reward import RewardZeroConfig, make_wrap_env_fn
+    from rzjax.reward import RewardZeroConfig
     from rzjax.throughput import measure_ppo_sps, random_weight_clip
     from rzjax.train import make_env
 
@@ -77,11 +78,10 @@ def main() -> int:
         label = f"{args.clip} architecture, RANDOM WEIGHTS (throughput only; same FLOPs)"
     rows = []
     for reward in args.rewards.split(","):
-        wrap = None
+        rz = None
         if reward != "dense":
-            cfg = RewardZeroConfig(interval=args.interval, resolution=args.resolution,
-                                   chunk_size=args.chunk_size)
-            wrap = make_wrap_env_fn(env, clip=clip, config=cfg)
+            rz = RewardZeroConfig(interval=args.interval, resolution=args.resolution,
+                                  chunk_size=args.chunk_size)
         base = None
         for n in counts:
             num_envs = n * args.envs_per_device
@@ -96,8 +96,9 @@ def main() -> int:
                    "reward_model": label if reward != "dense" else "none",
                    "device": f"{n}x {kind}", "note": ""}
             try:
-                r = measure_ppo_sps(env, wrap, ppo, updates_per_epoch=args.updates_per_epoch,
-                                    max_devices=n)
+                config = ExperimentConfig(task=args.task, ppo=ppo, reward=rz, max_devices=n)
+                r = measure_ppo_sps(config, clip_model=clip, env=env,
+                                    updates_per_epoch=args.updates_per_epoch)
                 sps = r["env_steps_per_s"]
                 base = base or (sps if n == 1 else None)
                 row["env_steps_per_s"] = round(sps, 1)

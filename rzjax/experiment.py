@@ -36,6 +36,9 @@ class ExperimentConfig:
       seed: the PPO seed (network init, env sampling); evaluation keys derive from it.
       final_eval_envs: episodes of the evaluation after training.
       train_metrics: log the training episodes' metrics (one host callback per PPO update).
+      evaluate: evaluate the policy after every epoch and at the end (off for throughput runs:
+        rows then carry training metrics only and ``final_eval`` is empty).
+      max_devices: use at most this many local devices (None = all).
     """
 
     task: str = "push_cube"
@@ -47,6 +50,8 @@ class ExperimentConfig:
     task_overrides: tuple[tuple[str, Any], ...] = ()
     final_eval_envs: int = 64
     train_metrics: bool = True
+    evaluate: bool = True
+    max_devices: int | None = None
 
     def __post_init__(self):
         if self.clip not in CLIP_NAMES:
@@ -77,7 +82,7 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
                reward_config: RewardZeroConfig | None = None, clip: str = "ViT-B-32",
                goal: tuple[str, ...] = (), task_overrides: Mapping[str, Any] | None = None,
                final_eval_envs: int = 64, train_metrics: bool = True,
-               **ppo_overrides) -> ExperimentConfig:
+               evaluate: bool = True, **ppo_overrides) -> ExperimentConfig:
     """An ``ExperimentConfig`` from the task's tuned PPO config plus keyword overrides.
 
     ``reward`` is a mode ("dense", "dense+zero", "zero"); for the Reward-Zero modes
@@ -91,7 +96,7 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
     return ExperimentConfig(
         task=task, ppo=ppo_config(task, **ppo_overrides), reward=rz, clip=clip,
         goal=tuple(goal), seed=seed, task_overrides=tuple(sorted((task_overrides or {}).items())),
-        final_eval_envs=final_eval_envs, train_metrics=train_metrics)
+        final_eval_envs=final_eval_envs, train_metrics=train_metrics, evaluate=evaluate)
 
 
 class TrainResult(NamedTuple):

@@ -90,7 +90,8 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     brax_compat.install()
     env = env if env is not None else make_env(config)
     ppo = config.ppo
-    ppo.validate(jax.device_count())
+    devices = min(config.max_devices or jax.local_device_count(), jax.local_device_count())
+    ppo.validate(devices * jax.process_count())
     episode_length = int(getattr(env, "episode_length", 50))
     clip_label, wrap_fn = "", None
     if config.reward is not None:
@@ -132,6 +133,11 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
             cb.on_eval(row)
 
     def policy_params_fn(step, make_policy, params):
+        if not config.evaluate:
+            if step > 0:
+                _check_finite(params, "policy/value parameters", offset + step)
+                state["pending"] = (offset + step, params)
+            return
         if state["evaluator"] is None:
             state["evaluator"] = make_evaluator(env, make_policy, ppo.num_eval_envs,
                                                 episode_length)
@@ -169,10 +175,12 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
         seed=config.seed, run_evals=False, num_eval_envs=ppo.num_eval_envs,
         log_training_metrics=config.train_metrics, training_metrics_steps=ppo.env_steps_per_update,
         restore_checkpoint_path=restore_path, progress_fn=progress_fn,
-        policy_params_fn=policy_params_fn)
+        policy_params_fn=policy_params_fn, max_devices_per_host=devices)
     wall = time.time() - t0
-    final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
-    final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
+    final: dict[str, float] = {}
+    if config.evaluate:
+        final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
+        final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
     final.update(wall_s=wall, steps=float(offset + remaining), eval_envs=config.final_eval_envs)
     result = TrainResult(make_policy, params, rows, final)
     for cb in callbacks:
