@@ -1,6 +1,6 @@
 """Per-task Brax PPO hyperparameters, starting from ManiSkill's PPO baselines.
 
-Sources (../shared/reference/maniskill_tasks.md §7): ``ppo.py`` defaults (gamma 0.8, GAE lambda
+Sources: ManiSkill 3's ``examples/baselines/ppo/ppo.py`` defaults (gamma 0.8, GAE lambda
 0.9, lr 3e-4, clip 0.2, max grad norm 0.5, vf coef 0.5, entropy 0, 32 minibatches, actor and
 critic MLPs 3x256) and the official ``baselines.sh`` runs (num_envs, num_steps = our
 ``unroll_length``, 8 update epochs, per-task gamma / lambda). ManiSkill takes one rollout of
