@@ -88,6 +88,9 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     from rzjax.evaluate import make_evaluator, summarize
 
     brax_compat.install()
+    if jax.process_index() > 0:  # multi-host: process 0 alone evaluates, logs and checkpoints
+        callbacks = ()
+        config = config.replace(evaluate=False)
     env = env if env is not None else make_env(config)
     ppo = config.ppo
     devices = min(config.max_devices or jax.local_device_count(), jax.local_device_count())

@@ -228,25 +228,31 @@ def _run(argv, clip_names, modes, progress) -> int:
           f"devices={jax.device_count()}")
     env = tr.make_env(args.task)
     starts = []
+    lead = jax.process_index() == 0  # multi-host: process 0 alone owns the run folders
     for config in configs:  # every folder is checked before any training starts
         out_dir = run_dir(args.out, config)
-        if jax.process_index() > 0:  # multi-host: every process logs into its own folder
-            out_dir = os.path.join(out_dir, f"process{jax.process_index()}")
         meta = cbs.run_metadata({"config": config, "env": env, "reward_model": tr.reward_label(
             config, next(iter(labels), ""))})
-        starts.append((out_dir, run_folder.prepare(out_dir, meta, resume=args.resume,
-                                                   overwrite=args.overwrite)))
+        if lead:
+            start = run_folder.prepare(out_dir, meta, resume=args.resume,
+                                       overwrite=args.overwrite)
+        else:  # read-only: the same checkpoint process 0 resumes from (a shared --out)
+            ckpt = run_folder.newest_good_checkpoint(os.path.join(out_dir, "checkpoints"),
+                                                     log=lambda m: None) if args.resume \
+                else (None, 0)
+            start = run_folder.ResumePoint(*ckpt, [], None)
+        starts.append((out_dir, start))
     results: dict[str, list] = {m: [] for m in modes_run}
     for config, (out_dir, start) in zip(configs, starts, strict=True):
         ckpt = cbs.Checkpointer(os.path.join(out_dir, "checkpoints"))
         progress["checkpointer"] = ckpt
         callbacks = [cbs.RunFolder(out_dir, start), ckpt]
-        if not args.no_progress and jax.process_index() == 0:
+        if not args.no_progress:
             callbacks.append(cbs.ProgressBar())
         res = tr.train(config, callbacks, env=env, clip_model=clip,
                        restore=(start.checkpoint, start.step))
         results[config.reward_mode].append(res)
-    if len(configs) > 1:
+    if len(configs) > 1 and lead:
         from rzjax import plots
 
         title = (f"{args.task}: {' vs '.join(modes_run)} ({len(args.seeds)} seeds; "
