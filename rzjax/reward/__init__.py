@@ -1,6 +1,11 @@
-"""Reward-Zero: CLIP-based language potentials, completion-sense shaping, Brax wrapper."""
+"""Reward-Zero: CLIP-based language potentials, completion-sense shaping, Brax wrapping.
+
+``RewardZero.create(env, clip=...)`` builds the reward once; ``rz.ppo_kwargs(env)`` hands it to
+``brax.training.agents.ppo.train`` (shaped training env, unshaped eval env).
+"""
 
 from rzjax.reward.config import RewardZeroConfig
+from rzjax.reward.deprecated import RewardZeroWrapper, make_wrap_env_fn, wrap_for_training
 from rzjax.reward.embedder import RANDOM_FIXTURE_LABEL, ClipEmbedder, Embedder, as_embedder
 from rzjax.reward.potentials import (
     caption_potential,
@@ -10,25 +15,34 @@ from rzjax.reward.potentials import (
     l2_normalize,
     vlmrm_potential,
 )
+from rzjax.reward.reward_zero import (
+    RewardZero,
+    TextEmbeddings,
+    UnshapedEval,
+    embed_text_once,
+    goal_sentences,
+)
 from rzjax.reward.shaping import activation, combine_rewards, completion_reward, hold
 from rzjax.reward.wrapper import (
     METRIC_KEYS,
-    RewardZeroWrapper,
-    TextEmbeddings,
-    embed_text_once,
-    make_wrap_env_fn,
+    AutoResetWrapper,
+    RewardZeroEnv,
     strip_reward_zero,
-    wrap_for_training,
+    training_stack,
 )
 
 __all__ = [
     "METRIC_KEYS",
     "RANDOM_FIXTURE_LABEL",
+    "AutoResetWrapper",
     "ClipEmbedder",
     "Embedder",
+    "RewardZero",
     "RewardZeroConfig",
+    "RewardZeroEnv",
     "RewardZeroWrapper",
     "TextEmbeddings",
+    "UnshapedEval",
     "activation",
     "as_embedder",
     "caption_potential",
@@ -38,10 +52,12 @@ __all__ = [
     "cosine",
     "embed_text_once",
     "ensemble_embedding",
+    "goal_sentences",
     "hold",
     "l2_normalize",
     "make_wrap_env_fn",
     "strip_reward_zero",
+    "training_stack",
     "vlmrm_potential",
     "wrap_for_training",
 ]
