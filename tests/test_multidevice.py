@@ -11,14 +11,14 @@ SCRIPT = textwrap.dedent("""
     from brax.training.agents.ppo import networks as ppo_networks
     from brax.training.agents.ppo import train as ppo_train
     from rzjax import brax_compat
-    from rzjax.reward import RewardZeroConfig, make_wrap_env_fn
+    from rzjax.reward import RewardZero, RewardZeroConfig
     from rzjax.reward.toy import FakeEmbedder, PointMass
 
     brax_compat.install()
     assert jax.local_device_count() == 4, jax.devices()
     env = PointMass(physics="euler")
     cfg = RewardZeroConfig(resolution=16, interval=2)
-    wrap = make_wrap_env_fn(env, clip=FakeEmbedder(image_size=16), config=cfg)
+    wrap = RewardZero.create(env, clip=FakeEmbedder(image_size=16), config=cfg).wrap_env_fn()
     seen = {}
 
     def progress(step, metrics):

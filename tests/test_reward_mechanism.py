@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from brax.envs.wrappers import training as brax_training
 
-from rzjax.reward import RewardZeroConfig, RewardZeroWrapper, strip_reward_zero
+from rzjax.reward import RewardZero, RewardZeroConfig, strip_reward_zero
 from rzjax.reward.toy import PointMass
 
 N = 4
@@ -21,8 +21,8 @@ def _stateless(fn):
 
 def _oracle_rollout(env, policy, steps, config):
     """Wrapped (Vmap -> Episode -> RewardZero) rollout; returns per-step metrics [T, N]."""
-    wenv = RewardZeroWrapper(
-        brax_training.EpisodeWrapper(brax_training.VmapWrapper(env), 10_000, 1), config=config)
+    wenv = RewardZero.create(env, config=config).wrap(
+        brax_training.EpisodeWrapper(brax_training.VmapWrapper(env), 10_000, 1))
     init, act = policy
 
     def run(keys):
@@ -61,7 +61,7 @@ def _check_rises(env, act_fn, steps):
 
 
 def _phi0(env, cfg):
-    wenv = RewardZeroWrapper(brax_training.VmapWrapper(env), config=cfg)
+    wenv = RewardZero.create(env, config=cfg).wrap(brax_training.VmapWrapper(env))
     return np.asarray(jax.jit(wenv.reset)(jax.random.split(jax.random.PRNGKey(0), N))
                       .metrics["potential"])
 

@@ -1,4 +1,4 @@
-"""RewardZeroWrapper on a toy MJX env: reset/auto-reset bookkeeping, metrics, jit, vmap, pmap."""
+"""RewardZero on a toy MJX env: reset/auto-reset bookkeeping, metrics, jit, vmap, pmap."""
 
 
 import jax
@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from rzjax.reward import METRIC_KEYS, RewardZeroConfig, RewardZeroWrapper, wrap_for_training
+from rzjax.reward import METRIC_KEYS, RewardZero, RewardZeroConfig
 from rzjax.reward.potentials import clip_direct_potential
 from rzjax.reward.shaping import completion_reward
 from rzjax.reward.toy import FakeEmbedder, PointMass
@@ -22,7 +22,8 @@ def toy():
 def _wrapped(toy, episode_length=3, **cfg):
     env, emb = toy
     config = RewardZeroConfig(resolution=16, **cfg)
-    return wrap_for_training(env, episode_length=episode_length, clip=emb, config=config)
+    return RewardZero.create(env, clip=emb, config=config).wrap_for_training(
+        env, episode_length=episode_length)
 
 
 def _embed_state(env, emb, data):
@@ -60,7 +61,7 @@ def test_s0_captured_at_reset(toy, rollout):
     s0 = states[0]
     e0 = _embed_state(env, emb, s0.pipeline_state)
     np.testing.assert_allclose(s0.info["rz_s0_emb"], e0, rtol=1e-5, atol=1e-6)
-    goal = wenv.env._text.goal
+    goal = wenv.env.reward_zero.text.goal
     np.testing.assert_allclose(s0.metrics["potential"],
                                clip_direct_potential(e0, goal, e0, 0.7), rtol=1e-5)
     np.testing.assert_allclose(s0.metrics["reward/zero"], 0.0)
@@ -119,8 +120,9 @@ def test_step_traces_once(toy):
         traces.append(1)
         return render(data)
 
-    venv = wrap_for_training(env, episode_length=5, clip=emb, render_fn=counting_render,
-                             config=RewardZeroConfig(resolution=16, interval=2))
+    venv = RewardZero.create(env, clip=emb, render_fn=counting_render,
+                             config=RewardZeroConfig(resolution=16, interval=2)
+                             ).wrap_for_training(env, episode_length=5)
     state = jax.jit(venv.reset)(jax.random.split(jax.random.PRNGKey(0), N))
     n_reset = len(traces)
     step = jax.jit(venv.step)
@@ -157,14 +159,14 @@ def test_works_under_vmap_and_pmap(toy):
 def test_bad_inputs_raise(toy):
     env, emb = toy
     with pytest.raises(ValueError, match="batched"):
-        jax.eval_shape(RewardZeroWrapper(env, clip=emb, config=RewardZeroConfig(resolution=16))
-                       .reset, jax.random.PRNGKey(0))
+        jax.eval_shape(RewardZero.create(env, clip=emb, config=RewardZeroConfig(resolution=16))
+                       .wrap(env).reset, jax.random.PRNGKey(0))
     with pytest.raises(ValueError, match="CLIP"):
-        wrap_for_training(env, episode_length=3)
+        RewardZero.create(env)
     with pytest.raises(ValueError, match="caption_fn"):
-        wrap_for_training(env, clip=emb, config=RewardZeroConfig(potential="caption"))
+        RewardZero.create(env, clip=emb, config=RewardZeroConfig(potential="caption"))
     with pytest.raises(TypeError, match="clip must be"):
-        wrap_for_training(env, clip=object())
+        RewardZero.create(env, clip=object())
 
 
 def test_caption_and_vlmrm_potentials_run(toy):
@@ -178,7 +180,7 @@ def test_caption_and_vlmrm_potentials_run(toy):
         (RewardZeroConfig(resolution=16, potential="caption"), {"caption_fn": caption_fn}),
         (RewardZeroConfig(resolution=16, potential="vlmrm", baseline_prompts=("a dot",)), {}),
     ]:
-        venv = wrap_for_training(env, episode_length=3, clip=emb, config=cfg, **kw)
+        venv = RewardZero.create(env, clip=emb, config=cfg, **kw).wrap_for_training(env, 3)
         s = jax.jit(venv.reset)(jax.random.split(jax.random.PRNGKey(0), N))
         s = jax.jit(venv.step)(s, jnp.ones((N, 2)))
         assert np.all(np.isfinite(s.reward))
@@ -187,18 +189,17 @@ def test_caption_and_vlmrm_potentials_run(toy):
 def test_prompt_ensemble_and_chunking(toy):
     env, emb = toy
     cfg = RewardZeroConfig(resolution=16, chunk_size=2)
-    venv = wrap_for_training(env, episode_length=3, clip=emb, config=cfg,
-                             goal=["the dot is on the right", "a dot far right"])
-    full = wrap_for_training(env, episode_length=3, clip=emb,
-                             config=RewardZeroConfig(resolution=16),
-                             goal=["the dot is on the right", "a dot far right"])
+    goal = ["the dot is on the right", "a dot far right"]
+    venv = RewardZero.create(env, clip=emb, config=cfg, goal=goal).wrap_for_training(env, 3)
+    full = RewardZero.create(env, clip=emb, config=RewardZeroConfig(resolution=16),
+                             goal=goal).wrap_for_training(env, 3)
     keys = jax.random.split(jax.random.PRNGKey(0), N)
     a = jax.jit(venv.step)(jax.jit(venv.reset)(keys), jnp.ones((N, 2)))
     b = jax.jit(full.step)(jax.jit(full.reset)(keys), jnp.ones((N, 2)))
     np.testing.assert_allclose(a.reward, b.reward, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="chunk_size"):
-        bad = wrap_for_training(env, clip=emb, config=RewardZeroConfig(resolution=16,
-                                                                       chunk_size=3))
+        bad = RewardZero.create(env, clip=emb, config=RewardZeroConfig(
+            resolution=16, chunk_size=3)).wrap_for_training(env)
         jax.eval_shape(bad.reset, keys)
 
 
@@ -218,7 +219,7 @@ def test_shadows_option_reaches_the_renderer():
     from mujoco import mjx
 
     from rzjax import render as rzr
-    from rzjax.reward.wrapper import _resolve_render_fn
+    from rzjax.reward.reward_zero import resolve_render_fn
 
     class Scene:  # the camera path needs only env.mj_model
         mj_model = mujoco.MjModel.from_xml_string(_SHADOW_XML)
@@ -227,8 +228,8 @@ def test_shadows_option_reaches_the_renderer():
     d = mjx.put_data(m, mujoco.MjData(m))
     d = mjx.forward(mjx.put_model(m), d)
     cam = rzr.lookat_camera((0.0, -1.2, 1.2), (0.0, 0.0, 0.0))
-    lit = np.asarray(_resolve_render_fn(Scene(), None, cam, 32, True)(d))
-    flat = np.asarray(_resolve_render_fn(Scene(), None, cam, 32, False)(d))
+    lit = np.asarray(resolve_render_fn(Scene(), None, cam, 32, True)(d))
+    flat = np.asarray(resolve_render_fn(Scene(), None, cam, 32, False)(d))
     opts = rzr.RenderOptions(shadows=False)
     ref = np.asarray(rzr.render(rzr.build_scene(m, opts), d, cam, 32, 32, opts))
     np.testing.assert_array_equal(flat, ref)
@@ -238,6 +239,6 @@ def test_shadows_option_reaches_the_renderer():
 def test_shadows_off_needs_a_render_fn_that_takes_options(toy):
     env, emb = toy
     with pytest.raises(ValueError, match="shadows=False"):
-        wrap_for_training(env, clip=emb, config=RewardZeroConfig(resolution=16, shadows=False))
+        RewardZero.create(env, clip=emb, config=RewardZeroConfig(resolution=16, shadows=False))
     with pytest.raises(ValueError, match="shadows"):
         RewardZeroConfig(shadows="no")
