@@ -56,7 +56,7 @@ def main() -> int:
     import jax
 
     from rzjax.ppo_config import ppo_config
-    from rzjax.reward import RewardZeroConfig, make_wrap_env_fn
+    from rzjax.reward import RewardZero, RewardZeroConfig
     from rzjax.throughput import measure_ppo_sps, random_weight_clip
     from rzjax.train import make_env
 
@@ -81,7 +81,7 @@ def main() -> int:
         if reward != "dense":
             cfg = RewardZeroConfig(interval=args.interval, resolution=args.resolution,
                                    chunk_size=args.chunk_size)
-            wrap = make_wrap_env_fn(env, clip=clip, config=cfg)
+            wrap = RewardZero.create(env, clip=clip, config=cfg).wrap_env_fn()
         base = None
         for n in counts:
             num_envs = n * args.envs_per_device

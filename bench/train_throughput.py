@@ -74,7 +74,7 @@ def _device() -> str:
 def throughput(args) -> list[dict]:
     """Part 1 rows, dense first (the ratios' baseline)."""
     from rzjax.ppo_config import ppo_config
-    from rzjax.reward import RewardZeroConfig, make_wrap_env_fn
+    from rzjax.reward import RewardZero, RewardZeroConfig
     from rzjax.throughput import measure_ppo_sps, random_weight_clip
     from rzjax.train import make_env
 
@@ -100,7 +100,7 @@ def throughput(args) -> list[dict]:
             cfg = RewardZeroConfig(interval=interval, resolution=args.resolution,
                                    chunk_size=args.chunk_size, clip_attention=args.clip_attention,
                                    shadows=not args.no_shadows)
-            wrap = make_wrap_env_fn(env, clip=clip, config=cfg)
+            wrap = RewardZero.create(env, clip=clip, config=cfg).wrap_env_fn()
         row = {"row": name, "reward": mode, "interval": interval or "",
                "reward_model": (f"{label}, attention {args.clip_attention}"
                                 f"{', no shadows' if args.no_shadows else ''}"

@@ -92,9 +92,9 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     ppo = config.ppo
     ppo.validate(jax.device_count())
     episode_length = int(getattr(env, "episode_length", 50))
-    clip_label, wrap_fn = "", None
+    clip_label, reward_kwargs = "", {}
     if config.reward is not None:
-        from rzjax.reward import make_wrap_env_fn
+        from rzjax.reward import RewardZero
 
         if config.uses_clip and clip_model is None:
             clip_model, clip_label = load_reward_model(config.clip)
@@ -102,8 +102,9 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
             from rzjax.clip import RANDOM_FIXTURE_LABEL
 
             clip_label = RANDOM_FIXTURE_LABEL if clip_model.config.random_fixture else config.clip
-        wrap_fn = make_wrap_env_fn(env, goal=config.goal or None, clip=clip_model,
-                                   config=config.reward)
+        # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
+        reward_kwargs = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
+                                          config=config.reward).ppo_kwargs(env)
     label = reward_label(config, clip_label)
     restore_path, offset = restore
     remaining = max(ppo.num_timesteps - offset, 0)
@@ -165,7 +166,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
 
     make_policy, params, _ = ppo_train.train(
         env, **{**ppo.brax_kwargs(), "num_timesteps": remaining},
-        episode_length=episode_length, wrap_env_fn=wrap_fn, network_factory=network_factory,
+        episode_length=episode_length, **reward_kwargs, network_factory=network_factory,
         seed=config.seed, run_evals=False, num_eval_envs=ppo.num_eval_envs,
         log_training_metrics=config.train_metrics, training_metrics_steps=ppo.env_steps_per_update,
         restore_checkpoint_path=restore_path, progress_fn=progress_fn,
