@@ -78,8 +78,12 @@ def _takes_options(fn: Callable) -> bool:
 
 def resolve_render_fn(env: Any, render_fn: Callable | None, camera: Any, resolution: int,
                       shadows: bool) -> Callable:
-    """The pure one-env renderer: ``render_fn``, else ``camera`` of ``env.mj_model``, else
-    ``env.render_fn(resolution, resolution)`` (with ``options=`` when shadows are off)."""
+    """The pure one-env renderer the reward uses, from the first source that is given.
+
+    In order: ``render_fn``; ``camera`` of ``env.mj_model``; the env's
+    ``render_fn(resolution, resolution)`` method, passed ``options=`` only when shadows are off
+    (whether it takes them is read from its signature: an error raised inside it propagates).
+    """
     if render_fn is not None:
         return render_fn
     if camera is not None and hasattr(env, "mj_model"):
@@ -198,8 +202,12 @@ class RewardZero:
         return training_stack(env, episode_length, action_repeat, randomization_fn, self)
 
     def wrap_env_fn(self) -> Callable[..., Wrapper]:
-        """A ``wrap_env_fn`` for ``ppo.train``: shapes every env except one marked
-        ``UnshapedEval``, which gets the plain stack (the env's own reward, no CLIP)."""
+        """A ``wrap_env_fn`` for ``ppo.train`` that shapes every env not marked ``UnshapedEval``.
+
+        A marked env gets Brax's plain stack (Vmap -> Episode -> AutoReset): the env's own
+        reward, no rendering, no CLIP. The choice depends only on the env passed in, so the
+        function can be called any number of times, by any number of ``ppo.train`` runs.
+        """
 
         def wrap_env_fn(env, episode_length=1000, action_repeat=1, randomization_fn=None):
             if isinstance(env, UnshapedEval):
@@ -209,8 +217,12 @@ class RewardZero:
         return wrap_env_fn
 
     def ppo_kwargs(self, env: Env, *, shape_eval: bool = False) -> dict[str, Any]:
-        """``wrap_env_fn`` and ``eval_env`` for ``ppo.train(env, **rz.ppo_kwargs(env), ...)``:
-        train on the shaped reward, evaluate on the env's own (``shape_eval=True``: shaped)."""
+        """``wrap_env_fn`` and ``eval_env`` for ``ppo.train(env, **rz.ppo_kwargs(env), ...)``.
+
+        Brax wraps its eval env (by default the training env) with the same ``wrap_env_fn``;
+        passing it marked ``UnshapedEval`` keeps evaluation on the env's own reward.
+        ``shape_eval=True`` evaluates the shaped reward instead.
+        """
         if isinstance(env, UnshapedEval):
             env = env.env
         return {"wrap_env_fn": self.wrap_env_fn(),
