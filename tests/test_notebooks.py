@@ -243,4 +243,12 @@ def test_04_reward_in_your_brax_env(tmp_path, monkeypatch):
     assert any("reward/zero" in t and "potential" in t for t in tables)
     assert _mime_count(nb, "image/png") >= 1
     text = _text(nb)
-    assert "RANDOM WEIGHTS" in text and "AutoResetWrapper" in text and "reward/zero" in text
+    assert "RANDOM WEIGHTS" in text and "reward/zero" in text
+    found = re.findall(r"(training|evaluation) env: (.+)\n\s+metrics: (.+)", text)
+    stacks = {name: (chain, metrics) for name, chain, metrics in found}
+    train_chain, train_metrics = stacks["training"]
+    eval_chain, eval_metrics = stacks["evaluation"]
+    assert "RewardZeroEnv" in train_chain and "AutoResetWrapper" in train_chain
+    assert "reward/zero" in train_metrics
+    # ppo_kwargs leaves Brax's eval env unshaped: no Reward-Zero wrapper, no CLIP, env reward
+    assert "RewardZeroEnv" not in eval_chain and "reward/zero" not in eval_metrics
