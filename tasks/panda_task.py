@@ -3,7 +3,8 @@
 A subclass builds its model, samples an initial ``mjx.Data`` and computes its task terms;
 this class turns them into Brax states: the ManiSkill observation prefix (9 qpos, 9 qvel),
 ``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``), ``done`` on fail
-(and on success only with ``terminate_on_success``, see ``TaskConfig``), every reward term as ``metrics['reward/<term>']`` and NaN handling.
+(and on success only with ``terminate_on_success``, see ``TaskConfig``), every reward term as
+``metrics['reward/<term>']`` and NaN handling.
 
 Kinematic quantities (TCP, object poses) are read from ``data.xpos``/``site_xpos`` after the
 last substep, i.e. they lag ``qpos`` by one physics substep (MuJoCo's ``mj_step`` semantics);
