@@ -1,5 +1,5 @@
 """RewardZero: one value for every wrap, Brax PPO evaluating on the env's own reward,
-Playground-style states, render-function resolution and the deprecated aliases."""
+Playground-style states, and render-function resolution."""
 
 import dataclasses
 import functools
@@ -18,8 +18,6 @@ from rzjax.reward import (
     RewardZeroConfig,
     RewardZeroEnv,
     UnshapedEval,
-    make_wrap_env_fn,
-    wrap_for_training,
 )
 from rzjax.reward.toy import FakeEmbedder, PointMass
 
@@ -236,15 +234,3 @@ def test_playground_style_env_unshaped_eval_stack(toy):
     for s in states[1:]:
         np.testing.assert_allclose(s.reward, s.metrics["reward/dist"])
     np.testing.assert_allclose(states[3].data.qpos, states[3].info["first_data"].qpos)
-
-
-def test_deprecated_aliases_are_the_new_api(toy):
-    env, emb = toy
-    new = RewardZero.create(env, clip=emb, config=SHAPED).wrap_for_training(env, 3)
-    with pytest.warns(DeprecationWarning, match="RewardZero.create"):
-        old = wrap_for_training(env, 3, clip=emb, config=SHAPED)
-    with pytest.warns(DeprecationWarning, match="ppo_kwargs"):
-        fn_old = make_wrap_env_fn(env, clip=emb, config=SHAPED)(env, episode_length=3)
-    a, b, c = (_rollout(w, steps=2)[-1] for w in (new, old, fn_old))
-    np.testing.assert_array_equal(a.reward, b.reward)
-    np.testing.assert_array_equal(a.reward, c.reward)

@@ -5,7 +5,6 @@
 """
 
 from rzjax.reward.config import RewardZeroConfig
-from rzjax.reward.deprecated import RewardZeroWrapper, make_wrap_env_fn, wrap_for_training
 from rzjax.reward.embedder import RANDOM_FIXTURE_LABEL, ClipEmbedder, Embedder, as_embedder
 from rzjax.reward.potentials import (
     caption_potential,
@@ -40,7 +39,6 @@ __all__ = [
     "RewardZero",
     "RewardZeroConfig",
     "RewardZeroEnv",
-    "RewardZeroWrapper",
     "TextEmbeddings",
     "UnshapedEval",
     "activation",
@@ -55,9 +53,7 @@ __all__ = [
     "goal_sentences",
     "hold",
     "l2_normalize",
-    "make_wrap_env_fn",
     "strip_reward_zero",
     "training_stack",
     "vlmrm_potential",
-    "wrap_for_training",
 ]

@@ -7,7 +7,7 @@ import math
 
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
-MODES = ("dense+zero", "zero")
+SHAPING_MODES = ("dense+zero", "zero")  # how R joins the env reward
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
 CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 # Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
@@ -72,7 +72,7 @@ class RewardZeroConfig:
 
         check(self.potential in POTENTIALS, f"potential={self.potential!r}, valid: {POTENTIALS}")
         check(self.r_base in R_BASES, f"r_base={self.r_base!r}, valid: {R_BASES}")
-        check(self.mode in MODES, f"mode={self.mode!r}, valid: {MODES}")
+        check(self.mode in SHAPING_MODES, f"mode={self.mode!r}, valid: {SHAPING_MODES}")
         check(self.clip_dtype in CLIP_DTYPES,
               f"clip_dtype={self.clip_dtype!r}, valid: {CLIP_DTYPES}")
         check(self.clip_attention in CLIP_ATTENTION,

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-RANDOM_FIXTURE_LABEL = "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)"
+from rzjax.clip.config import RANDOM_FIXTURE_LABEL  # one label for the fixture everywhere
 
 
 class Embedder(Protocol):
