@@ -1,7 +1,7 @@
 """open_drawer is not solved by chance: uniform random actions open it on <= 1 % of seeds.
 
-ManiSkill's drawers do not coast: here the slide's dry friction and damping stop a knocked
-drawer, so success needs a grasp and a sustained pull. Reset states come from the task's own
+ManiSkill's drawers do not coast: here the slide's damping stops a knocked drawer, so success
+needs a grasp and a sustained pull. Reset states come from the task's own
 (jitted, vmapped) reset; the episodes are stepped in CPU MuJoCo on the task's model with the
 task's own pd_joint_delta_pos mapping, which is much faster than MJX on a CPU.
 """
@@ -50,7 +50,7 @@ def test_random_actions_rarely_open_the_drawer():
 
 
 def test_a_coasting_drawer_would_fail_the_check():
-    # the frictionless, lightly damped slide of earlier versions coasted open by chance
-    loose = make("open_drawer", drawer_frictionloss=0.0, drawer_damping=1.0)
+    # the lightly damped slide of earlier versions coasted open by chance
+    loose = make("open_drawer", drawer_damping=1.0)
     rate, _ = random_policy_success(loose, SEEDS)
     assert rate > MAX_RANDOM_SUCCESS
