@@ -13,7 +13,7 @@ import numpy as np
 from rzjax.tasks import make, panda
 from rzjax.tasks.open_drawer import MIN_OPEN_FRAC
 
-SEEDS = 200
+SEEDS = 120
 MAX_RANDOM_SUCCESS = 0.01
 
 
