@@ -9,6 +9,7 @@ task's own pd_joint_delta_pos mapping, which is much faster than MJX on a CPU.
 import jax
 import mujoco
 import numpy as np
+import pytest
 
 from rzjax.tasks import make, panda
 from rzjax.tasks.open_drawer import MIN_OPEN_FRAC
@@ -17,11 +18,24 @@ SEEDS = 120
 MAX_RANDOM_SUCCESS = 0.01
 
 
-def random_policy_success(task, n: int, seed: int = 0) -> tuple[float, np.ndarray]:
-    """(success rate, max opening fraction per episode) of uniform random actions."""
-    states = jax.jit(jax.vmap(task.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
-    qpos, ctrl0 = np.asarray(states.pipeline_state.qpos), np.asarray(states.pipeline_state.ctrl)
-    m = task.mj_model
+@pytest.fixture(scope="module")
+def task():
+    return make("open_drawer")
+
+
+@pytest.fixture(scope="module")
+def starts(task):
+    """Initial (qpos, ctrl) of SEEDS episodes from the task's own reset (one compile)."""
+    states = jax.jit(jax.vmap(task.reset))(jax.random.split(jax.random.PRNGKey(0), SEEDS))
+    return np.asarray(states.pipeline_state.qpos), np.asarray(states.pipeline_state.ctrl)
+
+
+def random_policy_success(task, starts, model=None, seed: int = 0) -> tuple[float, np.ndarray]:
+    """(success rate, max opening fraction per episode) of uniform random actions from
+    ``starts``, stepped on ``model`` (default: the task's own)."""
+    qpos, ctrl0 = starts
+    n = len(qpos)
+    m = task.mj_model if model is None else model
     qidx = np.asarray(task.idx.qpos)
     target = MIN_OPEN_FRAC * task.config.drawer_travel
     rng = np.random.default_rng(seed)
@@ -43,14 +57,15 @@ def random_policy_success(task, n: int, seed: int = 0) -> tuple[float, np.ndarra
     return wins / n, opening
 
 
-def test_random_actions_rarely_open_the_drawer():
-    rate, opening = random_policy_success(make("open_drawer"), SEEDS)
+def test_random_actions_rarely_open_the_drawer(task, starts):
+    rate, opening = random_policy_success(task, starts)
     assert rate <= MAX_RANDOM_SUCCESS, (rate, np.sort(opening)[-5:])
     assert np.median(opening) < 0.1  # knocks move it a little, never most of the way
 
 
-def test_a_coasting_drawer_would_fail_the_check():
-    # the lightly damped slide of earlier versions coasted open by chance
-    loose = make("open_drawer", drawer_damping=1.0)
-    rate, _ = random_policy_success(loose, SEEDS)
+def test_a_coasting_drawer_would_fail_the_check(task, starts):
+    # the lightly damped slide of earlier versions coasted open by chance (the damping changes
+    # no initial state, so the same starts are stepped on the loose model)
+    loose = make("open_drawer", drawer_damping=1.0).mj_model
+    rate, _ = random_policy_success(task, starts, model=loose)
     assert rate > MAX_RANDOM_SUCCESS
