@@ -266,8 +266,8 @@ from IPython.display import Image, Markdown, display
 
 from rzjax.completion.figures import write_figures
 from rzjax.completion.metrics import EPSILON, episode_metrics
-from rzjax.completion.runner import BenchConfig, run_benchmark
-from rzjax.completion.tables import write_tables
+from rzjax.completion.benchmark import BenchConfig, run_benchmark
+from rzjax.completion.report import write_tables
 from rzjax.reward import ClipEmbedder
 
 OUT = Path(os.environ.get("RZJAX_NOTEBOOK_OUT", "notebook_outputs")) / "02_completion_sense"

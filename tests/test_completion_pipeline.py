@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from brax.envs.base import State
 
+from rzjax.completion.benchmark import BenchConfig, run_benchmark
 from rzjax.completion.episodes import TaskHandle, collect_episodes
 from rzjax.completion.figures import write_figures
+from rzjax.completion.report import write_tables
 from rzjax.completion.rollout import make_rollout
-from rzjax.completion.runner import BenchConfig, run_benchmark
-from rzjax.completion.tables import write_tables
 
 
 class LineEnv:
@@ -143,7 +143,13 @@ def test_pipeline_writes_tables_and_figures(tmp_path):
         "push_cube": LineEnv(name="push_cube", goal="The cube is at the target position"),
         "stack_cube": LineEnv(step=0.05, name="stack_cube", goal="The red cube is stacked"),
     }
-    cfg = BenchConfig(tasks=("push_cube", "stack_cube"), seeds=3, n_boot=200, latency_repeats=2)
+    cfg = BenchConfig(
+        tasks=("push_cube", "stack_cube"),
+        seeds=3,
+        n_boot=200,
+        latency_repeats=2,
+        paper_episodes="rollout",
+    )
     res = run_benchmark(
         cfg,
         FakeEmbedder(),
@@ -187,7 +193,12 @@ def test_caption_method_is_pluggable(tmp_path):
         return [f"the bar is {words[int(round(f * 4))]}" for f in fill]
 
     cfg = BenchConfig(
-        tasks=("push_cube",), seeds=2, run_distractor=False, n_boot=200, latency_repeats=1
+        tasks=("push_cube",),
+        seeds=2,
+        run_distractor=False,
+        n_boot=200,
+        latency_repeats=1,
+        paper_episodes="rollout",
     )
     res = run_benchmark(
         cfg,
@@ -203,7 +214,7 @@ def test_caption_method_is_pluggable(tmp_path):
 
 def test_cache_key_follows_task_and_oracle_code():
     """Cached episodes must be re-rolled when the task or oracle code changes."""
-    from rzjax.completion.episodes import code_digest
+    from rzjax.completion.episode_store import code_digest
     from rzjax.tasks import drawer_oracle, open_drawer, push_cube
 
     a = code_digest(*open_drawer.OpenDrawer.__mro__, drawer_oracle.oracle)

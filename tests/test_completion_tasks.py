@@ -1,36 +1,50 @@
-"""The benchmark end to end on the real MJX tasks with the tiny random-weight CLIP (CPU).
+"""The benchmark on the real MJX tasks with the tiny random-weight CLIP (CPU).
 
-One module-scoped run (every registered task, 2 seeds, so the paper set, the 11-stage seeded
-variant and the distractor variant all come from one vmapped rollout per task) feeds all tests.
+The paper episodes come from the stored keyframe states (rzjax/assets/completion/), so the
+module-scoped run only renders them (no physics). Separate checks tie the stored states to the
+tasks as they are now: their progress (CPU MuJoCo forward + the task's ``progress``) must match
+what was stored and the nominal stages, and one episode is rolled out again in MJX and must
+give the same keyframes (the only test here that compiles a rollout).
 """
 
 import time
 
+import jax
+import mujoco
 import numpy as np
 import pytest
+from brax.envs.base import State
+from mujoco import mjx
 
-from rzjax.completion.episodes import default_task_loader
+from rzjax.completion import episode_store as store
+from rzjax.completion import paper
+from rzjax.completion.benchmark import BenchConfig, run_benchmark
+from rzjax.completion.episodes import (
+    collect_episodes,
+    default_task_loader,
+    paper_fingerprint,
+    stored_episodes,
+)
 from rzjax.completion.figures import write_figures
-from rzjax.completion.runner import BenchConfig, run_benchmark
-from rzjax.completion.score import TASK_ORDER
-from rzjax.completion.tables import write_tables
+from rzjax.completion.paper import TASK_ORDER
+from rzjax.completion.report import write_tables
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def bench(tmp_path_factory):
+def handles():
+    return {t: default_task_loader(t) for t in TASK_ORDER}
+
+
+@pytest.fixture(scope="module")
+def bench(handles, tmp_path_factory):
     from rzjax import clip as rzclip
     from rzjax.reward.embedder import ClipEmbedder
 
     out = tmp_path_factory.mktemp("completion_sense")
     t0 = time.perf_counter()
-    handles = {t: default_task_loader(t) for t in TASK_ORDER}
-    # A task whose oracle stops succeeding is dropped and listed in res.missing_tasks, so the
-    # other tests still run; test_every_paper_task_succeeds below then fails and names it.
-    cfg = BenchConfig(
-        tasks=tuple(handles), seeds=2, n_boot=200, latency_repeats=2, skip_failed_tasks=True
-    )
+    cfg = BenchConfig(tasks=tuple(handles), run_seeded=False, n_boot=200, latency_repeats=2)
     res = run_benchmark(
         cfg,
         ClipEmbedder(rzclip.tiny_random(0)),
@@ -45,50 +59,87 @@ def bench(tmp_path_factory):
 def test_pipeline_writes_table_and_figures(bench):
     res, paths, elapsed = bench
     print(f"completion-sense pipeline on {res.tasks}: {elapsed:.1f}s, timings {res.timings}")
-    for key in ("md", "table", "seeded", "episodes", "json", "keyframes", "potentials", "seeded"):
+    for key in ("md", "table", "seeded", "episodes", "json", "keyframes", "potentials"):
         assert paths[key].is_file() and paths[key].stat().st_size > 0, key
     md = paths["md"].read_text()
     assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in md
     assert "quoted (paper Tab. 2" in md and "13/18" in md
-    # paper set: drawer x2, anymal, push, peg, stack (6 episodes, 18 transitions) when all succeed
+    # paper set: drawer x2, anymal, push, peg, stack (6 episodes, 18 transitions)
     expected = [t for t in TASK_ORDER for _ in range(2 if t == "open_drawer" else 1)]
-    expected = [t for t in expected if t in res.tasks]
     assert [e.task for e in res.paper_episodes] == expected
     n_tr = sum(s.metrics.n_transitions for s in res.paper["clip_direct_a0.7"])
-    assert n_tr == 3 * len(expected) and f"{n_tr} forward transitions" in md
-    # Everything but the (cached, compile-bound) MJX rollouts: embed, score, time, write.
-    assert elapsed - res.timings["episodes_s"] < 120, (elapsed, res.timings)
+    assert n_tr == 18 and "18 forward transitions" in md
+    assert not res.missing_tasks and not res.seeded
     for line in paths["table"].read_text().splitlines()[1:]:
         assert ("quoted" in line) != ("RANDOM WEIGHTS" in line), line  # never labelled CLIP
+    # Rendering stored states, not rolling out: the whole run is seconds, not minutes.
+    assert res.timings["total_s"] < 240, res.timings
 
 
 def test_keyframe_progress_near_nominal_stages(bench):
     res, _, _ = bench
     for e in res.paper_episodes:
         assert e.success and e.valid, (e.task, e.seed)
+        assert e.frames.shape == (4, 224, 224, 3) and e.frames.dtype == np.uint8
         # 0 % is the reset frame by definition (stack_cube's progress there is ~0.11: its reach
         # term is already partly satisfied); 33/66/100 % must be within 3 points.
         assert e.steps[0] == 0
         err = np.abs(e.progress[1:] - np.asarray([0.33, 0.66, 1.0]))
         assert err.max() <= 0.03, (e.task, e.seed, e.progress.tolist(), e.steps.tolist())
         assert np.all(np.diff(e.steps) >= 0), (e.task, e.steps.tolist())
-    drawers = [e for e in res.paper_episodes if e.task == "open_drawer"]
-    if drawers:  # two different initial configurations
-        a, b = drawers
-        assert a.seed != b.seed and not np.array_equal(a.frames[0], b.frames[0])
+        assert e.frames[0].std() > 0 and not np.array_equal(e.frames[0], e.frames[-1])
+    a, b = [e for e in res.paper_episodes if e.task == "open_drawer"]
+    assert a.seed != b.seed and not np.array_equal(a.frames[0], b.frames[0])  # two configurations
 
 
-def test_every_paper_task_succeeds(bench):
+def test_paper_distractor_variant(bench):
     res, _, _ = bench
-    assert not res.missing_tasks, res.missing_tasks
+    goals = {s.task: s.goal for s in res.paper_distractor["clip_direct_a0.7"]}
+    assert set(goals) == set(res.tasks) and all(goals[t] != res.goals[t] for t in res.tasks)
+    assert len(res.paper_distractor["vlmrm_a0.5"]) == 6
 
 
-def test_seeded_and_distractor_variants(bench):
-    res, _, _ = bench
-    n_tasks = len(res.tasks)
-    for key in ("clip_direct_a0.7", "vlmrm_a0.5"):
-        assert len(res.seeded[key]) == 2 * n_tasks
-        assert all(len(s.stages) == 11 for s in res.seeded[key])
-        assert len(res.seeded_distractor[key]) == 2 * n_tasks
-    goals = {s.task: s.goal for s in res.seeded_distractor["clip_direct_a0.7"]}
-    assert all(goals[t] != res.goals[t] for t in res.tasks)
+def _forwarded(handle, states, k):
+    """mjx.Data of keyframe ``k`` rebuilt from its physical state by CPU MuJoCo's mj_forward."""
+    m = handle.env.mj_model
+    d = mujoco.MjData(m)
+    for field in store.STATE_FIELDS:
+        getattr(d, field)[...] = states[field][k]
+    mujoco.mj_forward(m, d)
+    return mjx.put_data(m, d)
+
+
+@pytest.mark.parametrize("task", TASK_ORDER)
+def test_stored_states_match_the_task(handles, task):
+    """The task's own progress of each stored state matches the stored progress and stage."""
+    h = handles[task]
+    entry = store.read_store(store.default_store_path(), task, paper_fingerprint(h))
+    progress = jax.jit(h.env.progress)
+    for ep in entry["episodes"]:
+        states = ep["states"]
+        for k, nominal in enumerate(paper.PAPER_STAGES):
+            data = _forwarded(h, states, k)
+            # progress reads pipeline_state; anymal_reach's falls back from info to |goal xy|.
+            p = float(progress(State(data, np.zeros(1), 0.0, 0.0, {}, {})))
+            # Stored poses lag qpos by one physics substep (see POSE_FIELDS): a few points.
+            assert abs(p - float(ep["progress"][k])) <= 0.03, (task, int(ep["seed"]), k, p)
+            if k:
+                assert abs(p - nominal) <= 0.05, (task, int(ep["seed"]), k, p)
+            moved = np.abs(np.asarray(data.geom_xpos) - states["geom_xpos"][k]).max()
+            assert moved < (1e-5 if k == 0 else 0.02), (task, k, moved)  # same moment
+
+
+def test_stored_episode_is_what_a_rollout_gives_now(handles):
+    """Roll push_cube seed 0 out again in MJX: same keyframes as stored (catches a change of
+    the oracle, the dynamics or the reset that the model/config fingerprint cannot see)."""
+    h = handles["push_cube"]
+    stored, rejected = stored_episodes(h)
+    valid, rej = collect_episodes(h, 1, paper.PAPER_STAGES, cache_dir=None, log=print)
+    assert [e.seed for e in valid] == [e.seed for e in stored]
+    assert [e.seed for e in rej] == rejected
+    new, old = valid[0], stored[0]
+    np.testing.assert_allclose(new.steps, old.steps, atol=0.5)
+    np.testing.assert_allclose(new.progress, old.progress, atol=0.02)
+    np.testing.assert_allclose(new.states["qpos"], old.states["qpos"], atol=2e-3)
+    # Same states give the same frames (bit-exact on the machine that stored them).
+    assert np.mean(new.frames != old.frames) < 0.01

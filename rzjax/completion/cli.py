@@ -1,36 +1,54 @@
-"""Command line of the completion-sense benchmark (``bench/completion_sense.py`` calls ``main``)."""
+"""Command line of the completion-sense benchmark (``bench/completion_sense.py`` calls ``main``).
+
+Layers: ``cli`` -> ``report`` / ``figures`` (writers) and ``benchmark`` (runs it) ->
+``episodes`` (stored or live episodes) -> ``rollout`` (the in-graph oracle rollout).
+
+A bad flag or a missing input ends with one line on stderr naming the problem and the fix and a
+non-zero exit code; ``--debug`` (or ``RZJAX_DEBUG=1``) shows the traceback instead.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
+import math
+import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from rzjax.completion.score import TASK_ORDER
+from rzjax.completion.paper import TASK_ORDER
 
-__all__ = ["build_parser", "load_embedder", "main"]
+__all__ = ["UsageError", "build_parser", "load_embedder", "main"]
 
-FETCH_HINT = (
-    "Converted CLIP weights for {name!r} are not available:\n{err}\n"
-    "(rzjax.clip.load caches converted weights under $RZJAX_CACHE_DIR/clip or ~/.cache/rzjax/clip;"
-    " --clip-cache-dir points elsewhere.) For a pipeline check without weights use "
-    "--clip tiny-random."
-)
+PROG = "completion_sense"
+RANDOM_FIXTURE = "tiny-random"
+
+
+class UsageError(Exception):
+    """A bad flag value or input; its message names the problem and the fix (one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad flag is one line on stderr (exit 2) instead of usage + message."""
+
+    def error(self, message: str):
+        """Print ``message`` with a pointer to --help on one line and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The benchmark's argument parser."""
-    p = argparse.ArgumentParser(
-        prog="completion_sense",
+    p = _Parser(
+        prog=PROG,
         description="Reward-Zero completion-sense mini benchmark (paper §4.1) on rzjax MJX tasks.",
     )
     p.add_argument(
         "--clip",
         default=None,
-        help="CLIP model (ViT-B-32 default; tiny-random = random-weight test fixture)",
+        help=f"CLIP model (ViT-B-32 default; {RANDOM_FIXTURE} = random-weight test fixture)",
     )
     p.add_argument("--clip-cache-dir", default=None, help="where converted CLIP weights live")
     p.add_argument("--dtype", default="float32", choices=("float32", "bfloat16", "auto"))
@@ -40,11 +58,23 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="drop tasks that fail to load or whose oracle never succeeds (named in the report)",
     )
-    p.add_argument("--seeds", type=int, default=None, help="seeded variant: episodes per task (20)")
+    p.add_argument(
+        "--live-episodes",
+        action="store_true",
+        help="roll the paper episodes out in MJX instead of rendering their stored keyframe "
+        "states (minutes of compile on a CPU)",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help="run the seeded variant with N episodes per task (>= 2; rolled out live, slow on a "
+        "CPU); without it only the paper table and its distractor control run",
+    )
     p.add_argument("--stages", type=int, default=11, help="seeded variant: completion stages")
     p.add_argument("--no-seeded", action="store_true", help="skip the seeded variant")
     p.add_argument("--no-distractor", action="store_true", help="skip the distractor variant")
-    p.add_argument("--alphas", default="1.0,0.9,0.7,0.5", help="CLIP-direct alphas")
+    p.add_argument("--alphas", default="1.0,0.9,0.7,0.5", help="CLIP-direct alphas in [0, 1]")
     p.add_argument("--vlmrm-alpha", type=float, default=0.5)
     p.add_argument(
         "--baseline-prompt",
@@ -65,7 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="MODULE:FUNCTION",
         help="list[str] -> float[N,D] for captions and goals (default: CLIP text tower)",
     )
-    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--first-seed", type=int, default=0, help="first seed of live rollouts")
     p.add_argument(
         "--max-attempts",
         type=int,
@@ -78,25 +108,113 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="seeds per vmapped rollout (default: all seeds of a task at once)",
     )
-    p.add_argument("--bootstrap", type=int, default=None, help="bootstrap resamples (2000)")
+    p.add_argument("--bootstrap", type=int, default=None, help="bootstrap resamples (>= 100; 2000)")
     p.add_argument("--out", default="results/completion_sense", help="output folder")
     p.add_argument(
         "--quick",
         action="store_true",
-        help="tiny CPU check: 3 seeds, 200 bootstrap resamples, tiny-random CLIP unless "
-        "--clip is given",
+        help=f"tiny CPU check: {RANDOM_FIXTURE} CLIP unless --clip is given, 200 bootstrap "
+        "resamples, 3 latency repeats",
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="show tracebacks of errors (or RZJAX_DEBUG=1)"
     )
     return p
 
 
-def _import(spec: str):
+def _import(flag: str, spec: str):
     if ":" not in spec:
-        raise SystemExit(f"expected MODULE:FUNCTION, got {spec!r}")
+        raise UsageError(f"{flag} expects MODULE:FUNCTION, got {spec!r}")
     mod, fn = spec.split(":", 1)
     try:
         return getattr(importlib.import_module(mod), fn)
     except (ImportError, AttributeError) as e:
-        raise SystemExit(f"cannot import {spec!r}: {e}") from e
+        raise UsageError(f"{flag} {spec!r} cannot be imported ({e}); check the module path") from e
+
+
+def _alphas(flag: str, text: str) -> tuple[float, ...]:
+    """Comma-separated weights in [0, 1], each once."""
+    example = "e.g. --alphas 1.0,0.9,0.7,0.5"
+    out = []
+    for item in (x.strip() for x in text.split(",")):
+        try:
+            a = float(item)
+        except ValueError:
+            raise UsageError(f"{flag} {text!r}: {item!r} is not a number; {example}") from None
+        if not (math.isfinite(a) and 0.0 <= a <= 1.0):
+            raise UsageError(f"{flag} {text!r}: {item} is outside [0, 1]; {example}")
+        if a in out:
+            raise UsageError(f"{flag} {text!r}: {item} is given twice; list each alpha once")
+        out.append(a)
+    return tuple(out)
+
+
+def _clip_name(a: argparse.Namespace) -> str:
+    """The model to load, checked against the names rzjax.clip knows (no loading yet)."""
+    from rzjax.clip.hub import DEFAULT_SOURCES
+
+    name = a.clip or (RANDOM_FIXTURE if a.quick else "ViT-B-32")
+    valid = [*DEFAULT_SOURCES, RANDOM_FIXTURE]
+    if name not in valid:
+        raise UsageError(f"--clip {name!r} is not a known model; use one of {', '.join(valid)}")
+    return name
+
+
+def _validate(a: argparse.Namespace) -> dict:
+    """Every flag checked up front (before any model or task loads) -> BenchConfig fields."""
+    import rzjax.tasks as tasks
+
+    if a.seeds is not None and a.seeds < 2:
+        raise UsageError(
+            f"--seeds {a.seeds}: the seeded variant needs at least 2 episodes per task; pass "
+            "--seeds 2 or more, or leave it out for the paper table only"
+        )
+    if a.bootstrap is not None and a.bootstrap < 100:
+        raise UsageError(
+            f"--bootstrap {a.bootstrap}: a 95 % CI needs at least 100 resamples; pass "
+            "--bootstrap 100 or more (default 2000)"
+        )
+    if a.stages < 2:
+        raise UsageError(f"--stages {a.stages}: need at least 2 (0 % and 100 %); default 11")
+    if not (math.isfinite(a.vlmrm_alpha) and 0.0 <= a.vlmrm_alpha <= 1.0):
+        raise UsageError(f"--vlmrm-alpha {a.vlmrm_alpha}: must be in [0, 1] (default 0.5)")
+    for flag, v in (("--max-attempts", a.max_attempts), ("--rollout-batch", a.rollout_batch)):
+        if v is not None and v < 1:
+            raise UsageError(f"{flag} {v}: must be at least 1 (or left out for the default)")
+    if a.first_seed < 0:
+        raise UsageError(f"--first-seed {a.first_seed}: seeds are >= 0")
+    if a.first_seed != 0 and not a.live_episodes:
+        raise UsageError(
+            f"--first-seed {a.first_seed}: the stored paper episodes start at seed 0; add "
+            "--live-episodes to roll them out from another seed"
+        )
+    names = [t.strip() for t in a.tasks.split(",") if t.strip()]
+    unknown = [t for t in names if t not in tasks.names()]
+    if unknown or not names:
+        raise UsageError(f"--tasks: unknown {unknown or 'empty'}; valid: {','.join(TASK_ORDER)}")
+    baselines = []
+    for item in a.baseline_prompt:
+        if "=" not in item:
+            raise UsageError(f"--baseline-prompt expects TASK=SENTENCE, got {item!r}")
+        t, s = item.split("=", 1)
+        baselines.append((t.strip(), s.strip()))
+    run_seeded = a.seeds is not None and not a.no_seeded
+    return dict(
+        tasks=tuple(dict.fromkeys(names)),
+        **({"seeds": a.seeds} if a.seeds is not None else {}),
+        n_seeded_stages=a.stages,
+        run_seeded=run_seeded,
+        alphas=_alphas("--alphas", a.alphas),
+        vlmrm_alpha=a.vlmrm_alpha,
+        n_boot=a.bootstrap if a.bootstrap is not None else (200 if a.quick else 2000),
+        latency_repeats=3 if a.quick else 20,
+        first_seed=a.first_seed,
+        rollout_batch=a.rollout_batch,
+        skip_failed_tasks=a.skip_missing_tasks,
+        max_attempts=a.max_attempts,
+        baselines=tuple(baselines),
+        paper_episodes="rollout" if a.live_episodes else "stored",
+    )
 
 
 def load_embedder(name: str, cache_dir: str | None = None, dtype: str = "float32"):
@@ -104,13 +222,17 @@ def load_embedder(name: str, cache_dir: str | None = None, dtype: str = "float32
     from rzjax import clip as rzclip
     from rzjax.reward.embedder import ClipEmbedder, resolve_dtype
 
-    if name == "tiny-random":
+    if name == RANDOM_FIXTURE:
         loaded = rzclip.tiny_random(seed=0)
     else:
         try:
             loaded = rzclip.load(name, cache_dir=cache_dir)
         except (rzclip.WeightsUnavailableError, FileNotFoundError, OSError) as e:
-            raise SystemExit(FETCH_HINT.format(name=name, err=e)) from e
+            raise UsageError(
+                f"--clip {name}: converted weights are not available: {' '.join(str(e).split())}"
+                f" (--clip-cache-dir points elsewhere; --clip {RANDOM_FIXTURE} checks the "
+                "pipeline without weights)"
+            ) from e
     return ClipEmbedder(loaded, resolve_dtype(dtype))
 
 
@@ -124,70 +246,70 @@ def _available_tasks(names: Sequence[str], skip: bool, height: int, width: int):
             handles[t] = default_task_loader(t, height, width)
         except Exception as e:  # noqa: BLE001 - reported, and fatal unless --skip-missing-tasks
             if not skip:
-                raise SystemExit(f"task {t!r} is not usable: {type(e).__name__}: {e}") from e
+                raise UsageError(
+                    f"task {t!r} is not usable ({type(e).__name__}: {e}); drop it from --tasks "
+                    "or pass --skip-missing-tasks"
+                ) from e
             missing[t] = f"{type(e).__name__}: {e}"
     return handles, missing
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark, write tables and figures under --out, print the markdown report."""
+def _run(a: argparse.Namespace) -> int:
+    from rzjax.completion.benchmark import BenchConfig, run_benchmark
     from rzjax.completion.figures import write_figures
-    from rzjax.completion.runner import BenchConfig, run_benchmark
-    from rzjax.completion.tables import write_tables
+    from rzjax.completion.report import write_tables
 
-    a = build_parser().parse_args(argv)
-    clip_name = a.clip or ("tiny-random" if a.quick else "ViT-B-32")
-    seeds = a.seeds if a.seeds is not None else (3 if a.quick else 20)
-    n_boot = a.bootstrap if a.bootstrap is not None else (200 if a.quick else 2000)
-    baselines = []
-    for item in a.baseline_prompt:
-        if "=" not in item:
-            raise SystemExit(f"--baseline-prompt expects TASK=SENTENCE, got {item!r}")
-        t, s = item.split("=", 1)
-        baselines.append((t.strip(), s.strip()))
-    tasks = [t.strip() for t in a.tasks.split(",") if t.strip()]
+    fields = _validate(a)
+    clip_name = _clip_name(a)
+    captioner = _import("--captioner", a.captioner) if a.captioner else None
+    text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
     t0 = time.perf_counter()
     embedder = load_embedder(clip_name, a.clip_cache_dir, a.dtype)  # fail fast on missing weights
-    print(f"[completion_sense] image/text model: {embedder.name}")
-    handles, missing = _available_tasks(tasks, a.skip_missing_tasks, 224, 224)
+    print(f"[{PROG}] image/text model: {embedder.name}")
+    handles, missing = _available_tasks(fields["tasks"], a.skip_missing_tasks, 224, 224)
     if not handles:
-        raise SystemExit(f"no usable task among {tasks}: {missing}")
+        raise UsageError(f"no usable task among {list(fields['tasks'])}: {missing}")
     for t, why in missing.items():
-        print(f"[completion_sense] skipping task {t}: {why}", file=sys.stderr)
-    config = BenchConfig(
-        tasks=tuple(handles),
-        seeds=seeds,
-        n_seeded_stages=a.stages,
-        run_seeded=not a.no_seeded,
-        run_distractor=not a.no_distractor and len(handles) >= 2,
-        alphas=tuple(float(x) for x in a.alphas.split(",")),
-        vlmrm_alpha=a.vlmrm_alpha,
-        n_boot=n_boot,
-        latency_repeats=3 if a.quick else 20,
-        first_seed=a.first_seed,
-        rollout_batch=a.rollout_batch,
-        skip_failed_tasks=a.skip_missing_tasks,
-        max_attempts=a.max_attempts,
-        baselines=tuple(baselines),
-    )
-    captioner = _import(a.captioner) if a.captioner else None
-    text_embed = _import(a.text_embedder) if a.text_embedder else None
+        print(f"[{PROG}] skipping task {t}: {why}", file=sys.stderr)
+    fields.update(tasks=tuple(handles), run_distractor=not a.no_distractor and len(handles) >= 2)
     out = Path(a.out)
     res = run_benchmark(
-        config,
+        BenchConfig(**fields),
         embedder,
         out_dir=out,
         loader=lambda name, h, w: handles[name],
         captioner=captioner,
         captioner_name=a.captioner,
         text_embed=text_embed,
-        log=lambda s: print(f"[completion_sense] {s}"),
+        log=lambda s: print(f"[{PROG}] {s}"),
     )
-    res.missing_tasks = {**missing, **res.missing_tasks}
+    res = dataclasses.replace(res, missing_tasks={**missing, **res.missing_tasks})
     paths = {**write_tables(res, out), **write_figures(res, out)}
     print(paths["md"].read_text())
     print(
-        f"[completion_sense] wrote {', '.join(str(p) for p in paths.values())} "
+        f"[{PROG}] wrote {', '.join(str(p) for p in paths.values())} "
         f"in {time.perf_counter() - t0:.1f}s"
     )
     return 0
+
+
+def _user_errors() -> tuple[type[BaseException], ...]:
+    """Errors whose message is the whole story (anything else is a bug: full traceback)."""
+    from rzjax.completion.episode_store import MissingEpisodesError, StaleEpisodesError
+    from rzjax.completion.episodes import NoSuccessError
+
+    return (UsageError, MissingEpisodesError, StaleEpisodesError, NoSuccessError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, write tables and figures under --out, print the markdown report."""
+    a = build_parser().parse_args(argv)
+    debug = a.debug or os.environ.get("RZJAX_DEBUG", "") not in ("", "0")
+    try:
+        return _run(a)
+    except _user_errors() as e:
+        if debug:
+            raise
+        hint = " (or pass --live-episodes)" if "regenerate" in str(e) else ""
+        print(f"{PROG}: error: {' '.join(str(e).split())}{hint}", file=sys.stderr)
+        return 1

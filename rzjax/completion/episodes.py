@@ -1,32 +1,44 @@
-"""Benchmark episodes: cached keyframes of successful oracle rollouts (host orchestration)."""
+"""Benchmark episodes: keyframes of successful oracle rollouts, live or from the stored states.
+
+Live: ``collect_episodes`` rolls the task's oracle out in MJX (``rollout.make_rollout``, one
+vmapped jit per task) and renders the keyframes; minutes of XLA compile on a CPU, cached per
+task+seed under ``<out>/cache``. Stored: ``stored_episodes`` renders the paper episodes from the
+keyframe states shipped with rzjax (``episode_store``), seconds on a CPU. The stored file is
+made by ``python -m rzjax.completion.episodes --regenerate``, which rolls them out live.
+"""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import hashlib
-import inspect
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
-from rzjax.completion.rollout import make_rollout, render_keyframes
+from rzjax.completion import episode_store as store
+from rzjax.completion import paper
+from rzjax.completion.rollout import END_TOL, make_rollout, render_keyframes
 
 __all__ = [
     "CACHE_VERSION",
-    "NoSuccessError",
     "Episode",
+    "NoSuccessError",
     "TaskHandle",
     "collect_episodes",
     "default_task_loader",
-    "select_stages",
+    "main",
+    "paper_fingerprint",
+    "regenerate",
+    "stored_episodes",
 ]
 
-CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change
+CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change (invalidates both caches)
 
 
 class NoSuccessError(RuntimeError):
@@ -44,7 +56,8 @@ class TaskHandle:
     goal: str
     camera: str
     n_steps: int
-    config_repr: str  # part of the cache key, so a changed task config or code re-rolls
+    config_repr: str  # part of the frame-cache key, so a changed task config or code re-rolls
+    fingerprint: str | None = None  # model + config digest; None: no stored episodes apply
 
 
 def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskHandle:
@@ -54,6 +67,17 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
 
     env = tasks.make(name)
     orc = oracle(env)
+    n_steps = int(env.episode_length)
+    # The stored-state fingerprint leaves the source code out on purpose: a refactor that keeps
+    # the model and config keeps the stored states (tests check them against the task).
+    parts = (
+        name,
+        env.goal,
+        env.camera,
+        repr(env.config),
+        n_steps,
+        store.model_digest(env.mj_model),
+    )
     return TaskHandle(
         name=name,
         env=env,
@@ -61,19 +85,21 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
         render_fn=env.render_fn(height, width),
         goal=env.goal,
         camera=env.camera,
-        n_steps=int(env.episode_length),
-        config_repr=f"{env.config!r} code {code_digest(*type(env).__mro__, orc.act)}",
+        n_steps=n_steps,
+        config_repr=f"{env.config!r} code {store.code_digest(*type(env).__mro__, orc.act)}",
+        fingerprint=hashlib.sha1(repr(parts).encode()).hexdigest()[:16],
     )
 
 
-def code_digest(*objects: Any) -> str:
-    """Digest of the source modules of ``objects`` (a task class, its oracle), so cached
-    episodes are re-rolled when the task or oracle code changes, not only its config."""
-    h = hashlib.sha1()
-    modules = {getattr(inspect.getmodule(o), "__name__", "") for o in objects}
-    for name in sorted(m for m in modules if m.startswith("rzjax")):  # not builtins / brax
-        h.update(inspect.getsource(sys.modules[name]).encode())
-    return h.hexdigest()[:12]
+def paper_fingerprint(handle: TaskHandle) -> str:
+    """What stored paper episodes of ``handle`` must match: the task and the keyframe rules."""
+    if handle.fingerprint is None:
+        raise store.MissingEpisodesError(
+            f"task {handle.name!r} has no fingerprint (a custom TaskHandle), so no stored "
+            "episodes apply; roll its episodes out live (BenchConfig(paper_episodes='rollout'))"
+        )
+    key = repr((CACHE_VERSION, handle.fingerprint, paper.PAPER_STAGES, END_TOL))
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,11 +113,13 @@ class Episode:
     stages: np.ndarray  # float64[K] nominal completion
     frames: np.ndarray  # uint8[K, H, W, 3]
     progress: np.ndarray  # float32[K] task progress of each keyframe
-    steps: np.ndarray  # int32[K] control step of each keyframe
+    steps: np.ndarray  # float32[K] control step of each keyframe (fraction = physics substep)
     reached: np.ndarray  # bool[K]
     trace: np.ndarray  # float32[T+1] progress at every step
     success: bool
     success_step: int
+    # Per field of episode_store.STATE_FIELDS + POSE_FIELDS, [K, ...]; None from the frame cache.
+    states: Mapping[str, np.ndarray] | None = None
 
     @property
     def valid(self) -> bool:
@@ -102,69 +130,51 @@ class Episode:
         """
         return bool(self.success and np.all(self.reached[:-1]))
 
+    def stage_indices(self, stages: Sequence[float]) -> np.ndarray:
+        """Index of each of ``stages`` among this episode's stages (each must be one of them)."""
+        idx = []
+        for s in stages:
+            hit = np.flatnonzero(np.isclose(self.stages, s, atol=1e-6))
+            if hit.size != 1:
+                raise ValueError(f"stage {s} not among the rollout's stages {self.stages.tolist()}")
+            idx.append(int(hit[0]))
+        return np.asarray(idx)
 
-def select_stages(ep: Episode, stages: Sequence[float]) -> Episode:
-    """The sub-episode at ``stages`` (each must be one of ``ep.stages``)."""
-    idx = []
-    for s in stages:
-        hit = np.flatnonzero(np.isclose(ep.stages, s, atol=1e-6))
-        if hit.size != 1:
-            raise ValueError(f"stage {s} not among the rollout's stages {ep.stages.tolist()}")
-        idx.append(int(hit[0]))
-    ix = np.asarray(idx)
-    return dataclasses.replace(
-        ep,
-        stages=ep.stages[ix],
-        frames=ep.frames[ix],
-        progress=ep.progress[ix],
-        steps=ep.steps[ix],
-        reached=ep.reached[ix],
-    )
+    def at_stages(self, stages: Sequence[float]) -> Episode:
+        """The sub-episode at ``stages`` (each must be one of ``self.stages``)."""
+        ix = self.stage_indices(stages)
+        states = None if self.states is None else {k: v[ix] for k, v in self.states.items()}
+        return dataclasses.replace(
+            self,
+            stages=self.stages[ix],
+            frames=self.frames[ix],
+            progress=self.progress[ix],
+            steps=self.steps[ix],
+            reached=self.reached[ix],
+            states=states,
+        )
+
+
+_SCALARS = ("task", "seed", "goal", "camera", "success", "success_step")
+_ARRAYS = ("stages", "frames", "progress", "steps", "reached", "trace")
+# What the stored file keeps of an episode besides its states (the task gives goal and camera).
+_STORED = ("seed", "success", "success_step", "stages", "progress", "steps", "reached", "trace")
 
 
 def _cache_path(cache_dir: Path, handle: TaskHandle, seed: int, stages: np.ndarray, hw) -> Path:
-    key = repr((CACHE_VERSION, handle.config_repr, handle.n_steps, stages.round(6).tolist(), hw))
-    digest = hashlib.sha1(key.encode()).hexdigest()[:10]
-    return cache_dir / f"{handle.name}_seed{seed}_{digest}.npz"
+    key = (CACHE_VERSION, handle.config_repr, handle.n_steps, stages.round(6).tolist(), hw)
+    return store.frame_cache_path(cache_dir, handle.name, seed, key)
 
 
-def _save(path: Path, ep: Episode) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(
-        tmp,
-        task=ep.task,
-        seed=ep.seed,
-        goal=ep.goal,
-        camera=ep.camera,
-        stages=ep.stages,
-        frames=ep.frames,
-        progress=ep.progress,
-        steps=ep.steps,
-        reached=ep.reached,
-        trace=ep.trace,
-        success=ep.success,
-        success_step=ep.success_step,
+def _from_arrays(z: Mapping[str, np.ndarray], **extra: Any) -> Episode:
+    """An ``Episode`` from the arrays of a cache file or a stored entry (+ ``extra`` fields)."""
+    scalars = dict(
+        seed=int(z["seed"]), success=bool(z["success"]), success_step=int(z["success_step"])
     )
-    tmp.replace(path)
-
-
-def _load(path: Path) -> Episode:
-    with np.load(path, allow_pickle=False) as z:
-        return Episode(
-            task=str(z["task"]),
-            seed=int(z["seed"]),
-            goal=str(z["goal"]),
-            camera=str(z["camera"]),
-            stages=z["stages"].astype(np.float64),
-            frames=z["frames"],
-            progress=z["progress"],
-            steps=z["steps"],
-            reached=z["reached"],
-            trace=z["trace"],
-            success=bool(z["success"]),
-            success_step=int(z["success_step"]),
-        )
+    scalars.update({k: str(z[k]) for k in ("task", "goal", "camera") if k in z})
+    arrays = {k: z[k] for k in _ARRAYS if k in z}
+    arrays["stages"] = arrays["stages"].astype(np.float64)
+    return Episode(**{**scalars, **arrays, **extra})
 
 
 class _Compiled:
@@ -177,30 +187,39 @@ class _Compiled:
     def __init__(self, handle: TaskHandle, stages: np.ndarray):
         run = make_rollout(handle.env, handle.oracle, stages, handle.n_steps)
         self.rollout = jax.jit(jax.vmap(run))
-        self.render = jax.jit(lambda d: render_keyframes(handle.render_fn, d))
+        self.render = _renderer(handle)
 
 
-def _roll(
-    handle: TaskHandle,
-    compiled: _Compiled,
-    seeds: Sequence[int],
-    stages: np.ndarray,
-    pad_to: int,
-) -> list[Episode]:
+def _renderer(handle: TaskHandle) -> Callable[[Any], jax.Array]:
+    return jax.jit(lambda d: render_keyframes(handle.render_fn, d))
+
+
+def _frames(handle: TaskHandle, render: Callable, data: Any) -> np.ndarray:
+    frames = np.asarray(render(data))
+    if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
+        raise ValueError(
+            f"{handle.name}: render_fn must return uint8[H, W, 3], got {frames.dtype} "
+            f"{frames.shape[1:]}"
+        )
+    return frames
+
+
+def _states(data: Any) -> dict[str, np.ndarray] | None:
+    """The stored-state fields of a [K, ...] ``mjx.Data`` (None for a non-MJX env's data)."""
+    fields = store.STATE_FIELDS + store.POSE_FIELDS
+    if not all(hasattr(data, f) for f in fields):
+        return None
+    return {f: np.asarray(getattr(data, f)) for f in fields}
+
+
+def _roll(handle, compiled: _Compiled, seeds: Sequence[int], stages, pad_to: int) -> list[Episode]:
     """Roll out ``seeds`` in one vmapped jit (padded to ``pad_to``: one compiled shape)."""
     padded = list(seeds) + [seeds[-1]] * max(0, pad_to - len(seeds))
     rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(padded, dtype=np.uint32))
     res = compiled.rollout(rngs)
-    render = compiled.render
     out = []
     for i, seed in enumerate(seeds):
         data_i = jax.tree_util.tree_map(lambda x, i=i: x[i], res.keyframe_data)
-        frames = np.asarray(render(data_i))
-        if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-            raise ValueError(
-                f"{handle.name}: render_fn must return uint8[H, W, 3], got {frames.dtype} "
-                f"{frames.shape[1:]}"
-            )
         out.append(
             Episode(
                 task=handle.name,
@@ -208,13 +227,14 @@ def _roll(
                 goal=handle.goal,
                 camera=handle.camera,
                 stages=stages.astype(np.float64),
-                frames=frames,
+                frames=_frames(handle, compiled.render, data_i),
                 progress=np.asarray(res.keyframe_progress[i]),
                 steps=np.asarray(res.keyframe_step[i]),
                 reached=np.asarray(res.reached[i]),
                 trace=np.asarray(res.progress[i]),
                 success=bool(res.success[i]),
                 success_step=int(res.success_step[i]),
+                states=_states(data_i),
             )
         )
     return out
@@ -262,7 +282,7 @@ def collect_episodes(
         for s in seeds:
             path = _cache_path(cache_dir, handle, s, st, hw) if cache_dir else None
             if path is not None and path.is_file():
-                cached[s] = _load(path)
+                cached[s] = _from_arrays(store.read_npz(path))
             else:
                 missing.append(s)
         if missing:
@@ -271,8 +291,103 @@ def collect_episodes(
             for ep in _roll(handle, compiled, missing, st, pad_to=batch):
                 cached[ep.seed] = ep
                 if cache_dir is not None:
-                    _save(_cache_path(cache_dir, handle, ep.seed, st, hw), ep)
+                    path = _cache_path(cache_dir, handle, ep.seed, st, hw)
+                    store.write_npz(path, {k: getattr(ep, k) for k in _SCALARS + _ARRAYS})
             log(f"  {handle.name}: rolled out seeds {missing} in {time.perf_counter() - t0:.1f}s")
         for s in seeds:
             (valid if cached[s].valid else rejected).append(cached[s])
     return valid[:n_valid], rejected
+
+
+def keyframe_data(env: Any, states: Mapping[str, np.ndarray]) -> Any:
+    """A [K, ...] ``mjx.Data`` of ``env`` with the stored ``states`` (model defaults elsewhere)."""
+    import mujoco  # local: only MJX tasks have stored states
+    from mujoco import mjx
+
+    k = int(next(iter(states.values())).shape[0])
+    # put_data converts on the host (milliseconds); mjx.make_data runs op by op (seconds).
+    base = mjx.put_data(env.mj_model, mujoco.MjData(env.mj_model))
+    data = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (k, *np.shape(x))), base)
+    return data.replace(**{f: np.asarray(v) for f, v in states.items()})
+
+
+def stored_episodes(
+    handle: TaskHandle, path: Path | None = None
+) -> tuple[list[Episode], list[int]]:
+    """The stored paper episodes of ``handle``'s task rendered by its ``render_fn``, and the
+    seeds rejected before them; raises if they are missing or stale (see ``episode_store``)."""
+    path = path or store.default_store_path()
+    entry = store.read_store(path, handle.name, paper_fingerprint(handle))
+    render = _renderer(handle)
+    out = []
+    for z in entry["episodes"]:
+        frames = _frames(handle, render, keyframe_data(handle.env, z["states"]))
+        extra = dict(task=handle.name, goal=handle.goal, camera=handle.camera)
+        out.append(_from_arrays(z, frames=frames, states=dict(z["states"]), **extra))
+    return out, entry["rejected"]
+
+
+def regenerate(
+    path: Path | None = None,
+    tasks: Sequence[str] = paper.TASK_ORDER,
+    *,
+    write: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict[str, dict]:
+    """Roll the paper episodes out live and (``write``) store their keyframe states.
+
+    Checks that rendering the stored states reproduces the rollout's frames exactly, and logs
+    per task whether the new states differ from those already stored.
+    """
+    path = Path(path or store.default_store_path())
+    entries = {}
+    for name in tasks:
+        handle = default_task_loader(name)
+        n = paper.episodes_per_task([name])[name]
+        valid, rejected = collect_episodes(handle, n, paper.PAPER_STAGES, cache_dir=None, log=log)
+        render = _renderer(handle)
+        for ep in valid:
+            again = _frames(handle, render, keyframe_data(handle.env, ep.states))
+            if not np.array_equal(again, ep.frames):
+                raise RuntimeError(
+                    f"{name} seed {ep.seed}: frames rendered from the stored fields differ from "
+                    f"the rollout's; episode_store.POSE_FIELDS misses a field render_fn reads"
+                )
+        entries[name] = dict(
+            fingerprint=paper_fingerprint(handle),
+            rejected=[e.seed for e in rejected],
+            episodes=[{**{k: getattr(e, k) for k in _STORED}, "states": e.states} for e in valid],
+        )
+        log(f"{name}: seeds {[e.seed for e in valid]}, {store.compare(path, name, entries[name])}")
+    if write:
+        store.write_store(path, entries)
+        log(f"wrote {path}")
+    return entries
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m rzjax.completion.episodes --regenerate``: rebuild the stored paper episodes."""
+    p = argparse.ArgumentParser(prog="python -m rzjax.completion.episodes", description=__doc__)
+    mode = p.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--regenerate", action="store_true", help="roll out and write the file")
+    mode.add_argument("--check", action="store_true", help="roll out and compare, write nothing")
+    p.add_argument("--out", type=Path, default=None, help="file (default: the shipped one)")
+    p.add_argument("--tasks", default=",".join(paper.TASK_ORDER), help="comma-separated tasks")
+    a = p.parse_args(argv)
+    tasks = [t.strip() for t in a.tasks.split(",") if t.strip()]
+    unknown = sorted(set(tasks) - set(paper.TASK_ORDER))
+    if unknown:
+        p.error(f"--tasks: {unknown} are not paper tasks; valid: {','.join(paper.TASK_ORDER)}")
+    lines: list[str] = []
+
+    def log(line: str) -> None:
+        print(line, flush=True)
+        lines.append(line)
+
+    regenerate(a.out, tasks, write=a.regenerate, log=log)
+    changed = any("CHANGED" in s or "no comparable" in s for s in lines)
+    return 1 if a.check and changed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rzjax.completion.runner import BenchResult
+if TYPE_CHECKING:  # type hints only: the benchmark layer sits beside this one
+    from rzjax.completion.benchmark import BenchResult
 
 __all__ = ["plot_keyframes", "plot_potentials", "plot_seeded", "write_figures"]
 

@@ -7,10 +7,23 @@ from __future__ import annotations
 
 import dataclasses
 
-__all__ = ["EPISODES", "PAPER_GOALS", "PAPER_ROWS", "PAPER_STAGES", "PAPER_TASK_NAMES", "PaperRow"]
+__all__ = [
+    "EPISODES",
+    "PAPER_GOALS",
+    "PAPER_ROWS",
+    "PAPER_STAGES",
+    "PAPER_TASK_NAMES",
+    "TASK_ORDER",
+    "PaperRow",
+    "episodes_per_task",
+]
 
 # Completion stages of each keyframe (Table 1: "0, 33, 66, 100").
 PAPER_STAGES: tuple[float, ...] = (0.0, 0.33, 0.66, 1.0)
+
+# The paper's task order (its table rows); the distractor of a task is the next present task's
+# goal (cyclic), so every task gets a goal about different objects.
+TASK_ORDER = ("open_drawer", "anymal_reach", "push_cube", "peg_insertion", "stack_cube")
 
 # rzjax task name -> ManiSkill env name used in the paper.
 PAPER_TASK_NAMES: dict[str, str] = {
@@ -40,6 +53,11 @@ EPISODES: tuple[tuple[str, int], ...] = (
     ("peg_insertion", 0),
     ("stack_cube", 0),
 )
+
+
+def episodes_per_task(tasks: tuple[str, ...] | list[str]) -> dict[str, int]:
+    """Episodes of each task in the paper's set (a task outside the paper gets one)."""
+    return {t: max(1, sum(1 for tt, _ in EPISODES if tt == t)) for t in tasks}
 
 
 @dataclasses.dataclass(frozen=True)

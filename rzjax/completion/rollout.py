@@ -30,7 +30,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["RolloutResult", "make_rollout", "render_keyframes"]
+__all__ = ["END_TOL", "RolloutResult", "make_rollout", "render_keyframes"]
+
+END_TOL = 0.03  # the 100 % keyframe needs progress >= 1 - END_TOL (and success)
 
 
 class RolloutResult(NamedTuple):
@@ -71,7 +73,7 @@ def make_rollout(
     oracle: Any,
     stages: Sequence[float],
     n_steps: int,
-    end_tol: float = 0.03,
+    end_tol: float = END_TOL,
     substeps: bool | None = None,
 ) -> Callable[[jax.Array], RolloutResult]:
     """Build a pure ``rng -> RolloutResult`` running ``oracle`` on ``env`` for ``n_steps``.

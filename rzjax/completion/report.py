@@ -1,11 +1,21 @@
-"""The benchmark report as markdown: paper rows (quoted) beside ours (measured)."""
+"""The benchmark report: markdown (report.md) and CSV/JSON tables, paper rows quoted beside ours.
+
+Every function takes a ``benchmark.BenchResult``; the rows come from ``summary``, so the
+markdown and the CSV files show the same numbers.
+"""
 
 from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rzjax.completion import paper
-from rzjax.completion.rows import (
+from rzjax.completion.summary import (
+    METRICS,
     QUOTED,
     counts_rows,
     fmt,
@@ -16,10 +26,11 @@ from rzjax.completion.rows import (
     seeded_rows,
     specificity,
 )
-from rzjax.completion.runner import BenchResult
-from rzjax.completion.stats import METRIC_FIELDS
 
-__all__ = ["markdown_report"]
+if TYPE_CHECKING:  # type hints only: the benchmark layer sits beside this one
+    from rzjax.completion.benchmark import BenchResult
+
+__all__ = ["markdown_report", "write_tables"]
 
 
 def _md_counts_table(res: BenchResult, scores, with_quoted: bool, distr=None) -> list[str]:
@@ -61,7 +72,7 @@ def _md_counts_table(res: BenchResult, scores, with_quoted: bool, distr=None) ->
 def _md_seeded_table(res: BenchResult, scores, distr=None) -> list[str]:
     rows = seeded_rows(res, scores)
     ref = ref_key(res)
-    names = list(METRIC_FIELDS)
+    names = list(METRICS)
     head = "| Method | " + " | ".join(names) + f" | Δfta vs {ref} [95% CI] |"
     sep = "|---" * (len(names) + 2) + "|"
     if distr is not None:
@@ -187,3 +198,140 @@ def markdown_report(res: BenchResult) -> str:
         L += ["", "## Seeded distractor variant", ""]
         L += _md_seeded_table(res, res.seeded_distractor, distr=res.seeded)
     return "\n".join(L) + "\n"
+
+
+def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
+    """Write report.md, table.csv, seeded.csv, episodes.csv and summary.json under ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        k: out / v
+        for k, v in dict(
+            md="report.md",
+            table="table.csv",
+            seeded="seeded.csv",
+            episodes="episodes.csv",
+            json="summary.json",
+        ).items()
+    }
+    paths["md"].write_text(markdown_report(res))
+    source = measured_label(res)
+    with paths["table"].open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "variant",
+                "method",
+                "label",
+                "source",
+                "clip",
+                "fta_hits",
+                "n_transitions",
+                "jump",
+                "mono",
+                "n_episodes",
+                "rising",
+                "rho",
+                "rho_undefined",
+                "latency_ms",
+            ]
+        )
+        for r in paper.PAPER_ROWS:
+            w.writerow(
+                [
+                    "paper",
+                    "quoted",
+                    r.method,
+                    QUOTED,
+                    "ViT-B/32 (OpenAI)" if "CLIP" in r.method else "Qwen2.5-VL-3B + MiniLM",
+                    r.fta,
+                    18,
+                    r.jump,
+                    r.mono,
+                    6,
+                    "",
+                    "",
+                    "",
+                    r.latency,
+                ]
+            )
+        for variant, sc in (("paper", res.paper), ("paper_distractor", res.paper_distractor)):
+            for r in counts_rows(res, sc) if sc else []:
+                w.writerow(
+                    [
+                        variant,
+                        r["method"],
+                        r["label"],
+                        source,
+                        res.clip_label,
+                        r["fta_hits"],
+                        r["n_transitions"],
+                        r["jump"],
+                        r["mono"],
+                        r["n_episodes"],
+                        f"{r['rising']:.4f}",
+                        f"{r['rho']:.4f}",
+                        r["rho_undefined"],
+                        f"{r['latency_ms']:.3f}",
+                    ]
+                )
+    with paths["seeded"].open("w", newline="") as f:
+        w = csv.writer(f)
+        cols = [
+            "method",
+            "metric",
+            "mean",
+            "std",
+            "ci_low",
+            "ci_high",
+            "n",
+            "delta_mean",
+            "delta_ci_low",
+            "delta_ci_high",
+        ]
+        w.writerow(["variant", "source", "clip", *cols])
+        for variant, sc in (("seeded", res.seeded), ("seeded_distractor", res.seeded_distractor)):
+            for r in seeded_rows(res, sc) if sc else []:
+                w.writerow([variant, source, res.clip_label, *(r[k] for k in cols)])
+    with paths["episodes"].open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["variant", "method", "task", "seed", "goal", "stage", "progress", "potential"])
+        for variant, sc in (
+            ("paper", res.paper),
+            ("paper_distractor", res.paper_distractor),
+            ("seeded", res.seeded),
+            ("seeded_distractor", res.seeded_distractor),
+        ):
+            for key, rows in sc.items():
+                for s in rows:
+                    for st, p, phi in zip(s.stages, s.progress, s.potentials, strict=True):
+                        w.writerow(
+                            [
+                                variant,
+                                key,
+                                s.task,
+                                s.seed,
+                                s.goal,
+                                f"{st:.2f}",
+                                f"{p:.4f}",
+                                f"{phi:.6f}",
+                            ]
+                        )
+    summary = dict(
+        clip=res.clip_label,
+        device=res.device,
+        tasks=list(res.tasks),
+        goals=res.goals,
+        distractors=res.distractors,
+        baselines=res.baselines,
+        rejected=res.rejected,
+        timings=res.timings,
+        latency_ms={k: v * 1e3 for k, v in res.latency_s.items()},
+        paper=counts_rows(res, res.paper),
+        paper_quoted=[r.__dict__ for r in paper.PAPER_ROWS],
+        keyframes=[
+            dict(task=e.task, seed=e.seed, progress=e.progress.tolist(), steps=e.steps.tolist())
+            for e in res.paper_episodes
+        ],
+    )
+    paths["json"].write_text(json.dumps(summary, indent=1, default=float))
+    return paths

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rzjax.completion.episodes import Episode, select_stages
 from rzjax.completion.methods import (
     Captioner,
     Method,
@@ -17,6 +16,10 @@ from rzjax.completion.methods import (
     episode_potentials,
 )
 from rzjax.completion.metrics import EPSILON, EpisodeMetrics, episode_metrics
+from rzjax.completion.paper import TASK_ORDER
+
+if TYPE_CHECKING:  # type hints only: episodes sit in the layer below the benchmark, beside this
+    from rzjax.completion.episodes import Episode
 
 __all__ = [
     "EmbeddedEpisodes",
@@ -26,10 +29,6 @@ __all__ = [
     "score",
     "subset",
 ]
-
-# Canonical task order; the distractor of a task is the next present task's goal (cyclic), so
-# every task gets a goal about different objects.
-TASK_ORDER = ("open_drawer", "anymal_reach", "push_cube", "peg_insertion", "stack_cube")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,8 +90,8 @@ def subset(
     eps, img, cap = [], [], []
     for i in idx:
         ep = embedded.episodes[i]
-        eps.append(select_stages(ep, stages))  # validates the stages first
-        k = np.array([int(np.flatnonzero(np.isclose(ep.stages, s, atol=1e-6))[0]) for s in stages])
+        k = ep.stage_indices(stages)
+        eps.append(ep.at_stages(stages))
         img.append(embedded.image_emb[i][k])
         if embedded.caption_emb is not None:
             cap.append(embedded.caption_emb[i][k])

@@ -1,10 +1,15 @@
-"""The benchmark end to end: episodes -> embeddings -> potentials -> metrics (host)."""
+"""The benchmark end to end: episodes -> embeddings -> potentials -> metrics (host).
+
+The paper's six episodes come from the stored keyframe states (``episodes.stored_episodes``)
+unless ``BenchConfig.paper_episodes == "rollout"``; the seeded variant is always rolled out
+live (``episodes.collect_episodes``, cached under ``out_dir/cache``).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,12 +23,13 @@ from rzjax.completion.episodes import (
     TaskHandle,
     collect_episodes,
     default_task_loader,
+    stored_episodes,
 )
 from rzjax.completion.methods import Captioner, Method, baseline_prompt, default_methods
 from rzjax.completion.methods import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
-from rzjax.completion.score import (
-    TASK_ORDER,
+from rzjax.completion.paper import TASK_ORDER
+from rzjax.completion.scoring import (
     EpisodeScore,
     distractor_goals,
     embed_episodes,
@@ -31,7 +37,10 @@ from rzjax.completion.score import (
     subset,
 )
 
-__all__ = ["BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
+__all__ = ["PAPER_SOURCES", "BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
+
+# Where the paper episodes come from: the shipped keyframe states, or live MJX rollouts.
+PAPER_SOURCES = ("stored", "rollout")
 
 
 def seeded_stages(n: int) -> tuple[float, ...]:
@@ -62,6 +71,7 @@ class BenchConfig:
     baselines: tuple[tuple[str, str], ...] = ()  # VLM-RM baseline prompt overrides
     skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
     max_attempts: int | None = None  # seeds tried per task; None = 2x needed (>= needed + 2)
+    paper_episodes: str = "stored"  # one of PAPER_SOURCES
 
     def __post_init__(self):
         if not self.tasks:
@@ -72,9 +82,16 @@ class BenchConfig:
             raise ValueError(f"the seeded variant needs seeds >= 2, got {self.seeds}")
         if self.n_boot < 100:
             raise ValueError(f"n_boot={self.n_boot} is too small for a CI (>= 100)")
+        if self.paper_episodes not in PAPER_SOURCES:
+            raise ValueError(f"paper_episodes={self.paper_episodes!r}; valid: {PAPER_SOURCES}")
+        if self.paper_episodes == "stored" and self.first_seed != 0:
+            raise ValueError(
+                f"first_seed={self.first_seed} needs paper_episodes='rollout': the stored paper "
+                "episodes are the first successful seeds from 0"
+            )
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class BenchResult:
     """Everything the report writer needs."""
 
@@ -99,12 +116,6 @@ class BenchResult:
     missing_tasks: dict[str, str] = dataclasses.field(default_factory=dict)
 
 
-def _paper_counts(tasks: Sequence[str]) -> dict[str, int]:
-    """Episodes per task in the paper's set (tasks outside the paper get one)."""
-    n = {t: sum(1 for tt, _ in paper.EPISODES if tt == t) for t in tasks}
-    return {t: max(c, 1) for t, c in n.items()}
-
-
 def run_benchmark(
     config: BenchConfig,
     embedder: Any,
@@ -126,8 +137,12 @@ def run_benchmark(
     cache = Path(out_dir) / "cache" if out_dir is not None else None
     st_paper = paper.PAPER_STAGES
     st_seeded = seeded_stages(config.n_seeded_stages)
-    union = tuple(sorted(set(st_paper) | (set(st_seeded) if config.run_seeded else set())))
-    need = _paper_counts(config.tasks)
+    stored = config.paper_episodes == "stored"
+    # Live paper episodes share the seeded rollout: one compiled rollout per task serves both.
+    live_stages = st_seeded if stored else tuple(sorted(set(st_paper) | set(st_seeded)))
+    if not config.run_seeded:
+        live_stages = st_paper
+    need = paper.episodes_per_task(config.tasks)
 
     paper_eps: list[Episode] = []
     seeded_eps: list[Episode] = []
@@ -137,19 +152,27 @@ def run_benchmark(
     failed: dict[str, str] = {}
     for task in config.tasks:
         handle = loader(task, config.height, config.width)
-        n = max(need[task], config.seeds if config.run_seeded else 0)
+        rej: list[int] = []
+        n_live = max(0 if stored else need[task], config.seeds if config.run_seeded else 0)
         try:
-            valid, rej = collect_episodes(
-                handle,
-                n,
-                union,
-                cache_dir=cache,
-                hw=(config.height, config.width),
-                first_seed=config.first_seed,
-                batch=config.rollout_batch,
-                max_attempts=config.max_attempts,
-                log=log,
-            )
+            if stored:
+                eps, rej = stored_episodes(handle)
+                paper_eps += eps
+            if n_live:
+                valid, rej_live = collect_episodes(
+                    handle,
+                    n_live,
+                    live_stages,
+                    cache_dir=cache,
+                    hw=(config.height, config.width),
+                    first_seed=config.first_seed,
+                    batch=config.rollout_batch,
+                    max_attempts=config.max_attempts,
+                    log=log,
+                )
+                rej = sorted(set(rej) | {e.seed for e in rej_live})
+                paper_eps += [] if stored else valid[: need[task]]
+                seeded_eps += valid if config.run_seeded else []
         except NoSuccessError as e:
             if not config.skip_failed_tasks:
                 raise
@@ -157,11 +180,9 @@ def run_benchmark(
             log(f"{task}: SKIPPED, {e}")
             continue
         goals[task] = handle.goal
-        rejected[task] = [e.seed for e in rej]
-        paper_eps += valid[: need[task]]
-        if config.run_seeded:
-            seeded_eps += valid
-        log(f"{task}: {len(valid)} successful episodes, rejected seeds {rejected[task]}")
+        rejected[task] = rej
+        source = "stored" if stored else "rolled out"
+        log(f"{task}: paper episodes {source}, {n_live} rolled out, rejected seeds {rej}")
     tasks = tuple(t for t in config.tasks if t not in failed)
     if not tasks:
         raise NoSuccessError(f"no task produced successful oracle rollouts: {failed}")
@@ -179,11 +200,16 @@ def run_benchmark(
         log("distractor variant skipped: it needs at least 2 tasks")
 
     t0 = time.perf_counter()
-    all_eps = seeded_eps if config.run_seeded else paper_eps
-    embedded = embed_episodes(all_eps, embedder, captioner, text_embed)
+    # Embed every distinct episode once: live paper episodes are among the seeded ones.
+    pool = list(seeded_eps)
+    index = {id(e): i for i, e in enumerate(pool)}
+    for e in paper_eps:
+        if id(e) not in index:
+            index[id(e)] = len(pool)
+            pool.append(e)
+    embedded = embed_episodes(pool, embedder, captioner, text_embed)
     timings["embed_s"] = time.perf_counter() - t0
-    key = {(e.task, e.seed): i for i, e in enumerate(all_eps)}
-    emb_paper = subset(embedded, st_paper, [key[(e.task, e.seed)] for e in paper_eps])
+    emb_paper = subset(embedded, st_paper, [index[id(e)] for e in paper_eps])
     paper_eps = list(emb_paper.episodes)  # the 4-keyframe view of each paper episode
 
     t0 = time.perf_counter()
@@ -194,7 +220,7 @@ def run_benchmark(
     )
     res_seed, res_seed_d = {}, {}
     if config.run_seeded:
-        emb_seed = subset(embedded, st_seeded)
+        emb_seed = subset(embedded, st_seeded, range(len(seeded_eps)))
         res_seed = score(emb_seed, methods, embedder, **kw)
         if distractors:
             res_seed_d = score(emb_seed, methods, embedder, goals=distractors, **kw)

@@ -1,0 +1,74 @@
+"""Bad flags of bench/completion_sense.py: one line on stderr naming the problem and the fix,
+a non-zero exit code, a traceback only with --debug / RZJAX_DEBUG=1 (fast: nothing loads)."""
+
+import pytest
+
+from rzjax.completion.cli import UsageError, main
+
+
+def error_lines(capsys):
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    # mujoco.mjx's "Failed to import warp" notice is not ours (a separate fix removes it).
+    return [line for line in err.splitlines() if line.strip() and "warp" not in line]
+
+
+def run(argv, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse's own errors
+        code = e.code
+    return code, error_lines(capsys)
+
+
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["--seeds", "1"], ["--seeds 1", "--seeds 2 or more"]),
+        (["--seeds", "-3"], ["--seeds -3", "at least 2"]),
+        (["--seeds", "many"], ["--seeds", "invalid int value", "--help"]),
+        (["--bootstrap", "10"], ["--bootstrap 10", "--bootstrap 100 or more"]),
+        (["--bootstrap", "x"], ["--bootstrap", "invalid int value"]),
+        (["--alphas", "0.7,abc"], ["--alphas", "'abc' is not a number", "e.g. --alphas"]),
+        (["--alphas", "0.7,1.5"], ["--alphas", "1.5 is outside [0, 1]"]),
+        (["--alphas", "nan"], ["--alphas", "outside [0, 1]"]),
+        (["--alphas", "0.7,0.7"], ["--alphas", "given twice"]),
+        (["--alphas", ""], ["--alphas", "is not a number"]),
+        (["--clip", "ViT-X-99"], ["--clip 'ViT-X-99'", "ViT-B-32", "tiny-random"]),
+        (["--clip", "tiny"], ["--clip 'tiny'", "tiny-random"]),
+        (["--tasks", "push_cube,nope"], ["--tasks", "nope", "push_cube"]),
+        (["--first-seed", "4"], ["--first-seed 4", "--live-episodes"]),
+        (["--vlmrm-alpha", "2"], ["--vlmrm-alpha 2", "[0, 1]"]),
+    ],
+)
+def test_bad_flag_is_one_line(argv, names, capsys):
+    code, lines = run(argv, capsys)
+    assert code not in (0, None)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("completion_sense: error: ")
+    for name in names:
+        assert name in lines[0], (name, lines[0])
+
+
+def test_debug_shows_the_traceback(capsys, monkeypatch):
+    with pytest.raises(UsageError, match="--seeds 1"):
+        main(["--seeds", "1", "--debug"])
+    monkeypatch.setenv("RZJAX_DEBUG", "1")
+    with pytest.raises(UsageError, match="--bootstrap 5"):
+        main(["--bootstrap", "5"])
+    monkeypatch.setenv("RZJAX_DEBUG", "0")
+    assert main(["--bootstrap", "5"]) == 1
+
+
+def test_missing_weights_is_one_line(tmp_path, capsys, monkeypatch):
+    """No converted copy and no network: one line that names the convert command."""
+    import rzjax.clip.hub as hub
+
+    def offline(*a, **k):
+        raise ConnectionError("no network")
+
+    monkeypatch.setattr("rzjax.clip.convert.download", offline)
+    code, lines = run(["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path)], capsys)
+    assert code == 1 and len(lines) == 1, lines
+    assert "--clip ViT-B-32" in lines[0] and "python -m rzjax.clip.convert" in lines[0]
+    assert "--clip tiny-random" in lines[0] and hub.DEFAULT_SOURCES["ViT-B-32"] in lines[0]
