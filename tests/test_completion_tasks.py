@@ -24,6 +24,7 @@ from rzjax.completion.episodes import (
     default_task_loader,
     paper_fingerprint,
     stored_episodes,
+    task_fingerprint,
 )
 from rzjax.completion.figures import write_figures
 from rzjax.completion.paper import TASK_ORDER
@@ -99,12 +100,29 @@ def test_paper_distractor_variant(bench):
     assert len(res.paper_distractor["vlmrm_a0.5"]) == 6
 
 
+def test_changed_task_is_refused(handles):
+    """Another config or model gives another fingerprint, and the stored states are refused."""
+    import dataclasses
+
+    import rzjax.tasks as tasks
+
+    h = handles["push_cube"]
+    assert task_fingerprint("push_cube", tasks.make("push_cube")) == h.fingerprint
+    changed = task_fingerprint("push_cube", tasks.make("push_cube", sim_dt=0.004))
+    assert changed != h.fingerprint
+    with pytest.raises(store.StaleEpisodesError, match=r"'push_cube'.*--regenerate"):
+        stored_episodes(dataclasses.replace(h, fingerprint=changed))
+
+
 def _forwarded(handle, states, k):
     """mjx.Data of keyframe ``k`` rebuilt from its physical state by CPU MuJoCo's mj_forward."""
     m = handle.env.mj_model
     d = mujoco.MjData(m)
     for field in store.STATE_FIELDS:
-        getattr(d, field)[...] = states[field][k]
+        if np.ndim(states[field][k]) == 0:  # time
+            setattr(d, field, float(states[field][k]))
+        else:
+            getattr(d, field)[...] = states[field][k]
     mujoco.mj_forward(m, d)
     return mjx.put_data(m, d)
 
@@ -125,8 +143,10 @@ def test_stored_states_match_the_task(handles, task):
             assert abs(p - float(ep["progress"][k])) <= 0.03, (task, int(ep["seed"]), k, p)
             if k:
                 assert abs(p - nominal) <= 0.05, (task, int(ep["seed"]), k, p)
-            moved = np.abs(np.asarray(data.geom_xpos) - states["geom_xpos"][k]).max()
-            assert moved < (1e-5 if k == 0 else 0.02), (task, k, moved)  # same moment
+            # The stored poses are this keyframe's (one substep behind qpos): nearer than any
+            # other keyframe's, and exact at the reset frame.
+            gap = np.abs(np.asarray(data.geom_xpos)[None] - states["geom_xpos"]).max(axis=(1, 2))
+            assert int(np.argmin(gap)) == k and (k > 0 or gap[0] < 1e-5), (task, k, gap)
 
 
 def test_stored_episode_is_what_a_rollout_gives_now(handles):

@@ -30,6 +30,7 @@ from rzjax.completion.methods import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
 from rzjax.completion.paper import TASK_ORDER
 from rzjax.completion.scoring import (
+    CachedTextEmbedder,
     EpisodeScore,
     distractor_goals,
     embed_episodes,
@@ -129,11 +130,14 @@ def run_benchmark(
 ) -> BenchResult:
     """Run the paper benchmark (+ seeded and distractor variants) and return all scores.
 
-    Rollouts and keyframes are cached under ``out_dir/cache``; ``embedder`` is an
+    Paper episodes come from the stored states unless ``config.paper_episodes == "rollout"``;
+    live rollouts and their keyframes are cached under ``out_dir/cache``. ``embedder`` is an
     ``rzjax.reward.embedder.Embedder`` (e.g. ``ClipEmbedder(rzjax.clip.load(...))``).
     """
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
+    clip_label = str(embedder.name)
+    raw_embedder, embedder = embedder, CachedTextEmbedder(embedder)
     cache = Path(out_dir) / "cache" if out_dir is not None else None
     st_paper = paper.PAPER_STAGES
     st_seeded = seeded_stages(config.n_seeded_stages)
@@ -152,12 +156,13 @@ def run_benchmark(
     failed: dict[str, str] = {}
     for task in config.tasks:
         handle = loader(task, config.height, config.width)
+        paper_t: list[Episode] = []
+        seeded_t: list[Episode] = []
         rej: list[int] = []
         n_live = max(0 if stored else need[task], config.seeds if config.run_seeded else 0)
         try:
             if stored:
-                eps, rej = stored_episodes(handle)
-                paper_eps += eps
+                paper_t, rej = stored_episodes(handle)
             if n_live:
                 valid, rej_live = collect_episodes(
                     handle,
@@ -171,18 +176,20 @@ def run_benchmark(
                     log=log,
                 )
                 rej = sorted(set(rej) | {e.seed for e in rej_live})
-                paper_eps += [] if stored else valid[: need[task]]
-                seeded_eps += valid if config.run_seeded else []
+                paper_t = paper_t if stored else valid[: need[task]]
+                seeded_t = valid if config.run_seeded else []
         except NoSuccessError as e:
             if not config.skip_failed_tasks:
                 raise
             failed[task] = str(e)
             log(f"{task}: SKIPPED, {e}")
             continue
+        paper_eps += paper_t
+        seeded_eps += seeded_t
         goals[task] = handle.goal
         rejected[task] = rej
-        source = "stored" if stored else "rolled out"
-        log(f"{task}: paper episodes {source}, {n_live} rolled out, rejected seeds {rej}")
+        source = "stored states" if stored else "rolled out"
+        log(f"{task}: paper episodes from {source}, {n_live} rolled out, rejected seeds {rej}")
     tasks = tuple(t for t in config.tasks if t not in failed)
     if not tasks:
         raise NoSuccessError(f"no task produced successful oracle rollouts: {failed}")
@@ -233,7 +240,7 @@ def run_benchmark(
     latency = {
         m.key: _latency(
             m,
-            embedder,
+            raw_embedder,  # a latency probe must not hit the text cache
             frame,
             goal_emb,
             base_emb,
@@ -247,7 +254,7 @@ def run_benchmark(
     dev = jax.devices()[0]
     return BenchResult(
         config=config,
-        clip_label=str(embedder.name),
+        clip_label=clip_label,
         device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
         methods=methods,
         tasks=tasks,

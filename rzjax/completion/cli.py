@@ -117,6 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
         "resamples, 3 latency repeats",
     )
     p.add_argument(
+        "--compilation-cache",
+        default=None,
+        metavar="DIR",
+        help="JAX persistent compilation cache (reruns skip the renderer's and CLIP's XLA "
+        "compile, most of a CPU run's time)",
+    )
+    p.add_argument(
         "--debug", action="store_true", help="show tracebacks of errors (or RZJAX_DEBUG=1)"
     )
     return p
@@ -255,12 +262,18 @@ def _available_tasks(names: Sequence[str], skip: bool, height: int, width: int):
 
 
 def _run(a: argparse.Namespace) -> int:
+    fields = _validate(a)  # before the heavy imports: a bad flag answers at once
+    clip_name = _clip_name(a)
+
+    import jax
+
     from rzjax.completion.benchmark import BenchConfig, run_benchmark
     from rzjax.completion.figures import write_figures
     from rzjax.completion.report import write_tables
 
-    fields = _validate(a)
-    clip_name = _clip_name(a)
+    if a.compilation_cache:
+        jax.config.update("jax_compilation_cache_dir", a.compilation_cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     captioner = _import("--captioner", a.captioner) if a.captioner else None
     text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
     t0 = time.perf_counter()

@@ -36,6 +36,7 @@ __all__ = [
     "paper_fingerprint",
     "regenerate",
     "stored_episodes",
+    "task_fingerprint",
 ]
 
 CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change (invalidates both caches)
@@ -68,16 +69,6 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
     env = tasks.make(name)
     orc = oracle(env)
     n_steps = int(env.episode_length)
-    # The stored-state fingerprint leaves the source code out on purpose: a refactor that keeps
-    # the model and config keeps the stored states (tests check them against the task).
-    parts = (
-        name,
-        env.goal,
-        env.camera,
-        repr(env.config),
-        n_steps,
-        store.model_digest(env.mj_model),
-    )
     return TaskHandle(
         name=name,
         env=env,
@@ -87,8 +78,20 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
         camera=env.camera,
         n_steps=n_steps,
         config_repr=f"{env.config!r} code {store.code_digest(*type(env).__mro__, orc.act)}",
-        fingerprint=hashlib.sha1(repr(parts).encode()).hexdigest()[:16],
+        fingerprint=task_fingerprint(name, env),
     )
+
+
+def task_fingerprint(name: str, env: Any) -> str:
+    """Digest of what a task's stored episodes depend on that can be read without running it:
+    the compiled MuJoCo model, the config, the goal, the camera and the episode length.
+
+    Source code is left out on purpose: a refactor that keeps the model and config keeps the
+    stored states (the tests check them against the task's progress and a fresh rollout).
+    """
+    parts = (name, env.goal, env.camera, repr(env.config), int(env.episode_length))
+    key = repr((*parts, store.model_digest(env.mj_model)))
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
 def paper_fingerprint(handle: TaskHandle) -> str:

@@ -7,6 +7,7 @@ uses); this module only decides which frames, sentences and prompts feed them, a
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -159,16 +160,11 @@ def measure_latency(
             return pot.caption_potential(jnp.asarray(embedder.embed_text(caps)), g)
 
     else:
-        b = jnp.asarray(baseline_emb) if baseline_emb is not None else None
-
-        @jax.jit
-        def fn(x):
-            e = embedder.embed_images(x)
-            if method.kind == "clip_direct":
-                return pot.clip_direct_potential(e, g, e[0], method.alpha)
-            return pot.vlmrm_potential(e, g, b, method.alpha)
-
-        once = lambda: fn(x)
+        b = jnp.asarray(baseline_emb if baseline_emb is not None else goal_emb)
+        alpha = jnp.float32(method.alpha)
+        once = lambda: _frame_potential(
+            x, g, b, alpha, embed=embedder.embed_images, kind=method.kind
+        )
     jax.block_until_ready(once())  # compile + warm up
     times = []
     for _ in range(max(1, repeats)):
@@ -176,3 +172,13 @@ def measure_latency(
         jax.block_until_ready(once())
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+@functools.partial(jax.jit, static_argnames=("embed", "kind"))
+def _frame_potential(x, goal, baseline, alpha, *, embed, kind):
+    """Frames -> potentials, embedding included; alpha is traced, so methods of one kind share
+    one compiled function (four CLIP-direct alphas, one compile)."""
+    e = embed(x)
+    if kind == "clip_direct":
+        return pot.clip_direct_potential(e, goal, e[0], alpha)
+    return pot.vlmrm_potential(e, goal, baseline, alpha)

@@ -22,6 +22,7 @@ if TYPE_CHECKING:  # type hints only: episodes sit in the layer below the benchm
     from rzjax.completion.episodes import Episode
 
 __all__ = [
+    "CachedTextEmbedder",
     "EmbeddedEpisodes",
     "EpisodeScore",
     "distractor_goals",
@@ -29,6 +30,30 @@ __all__ = [
     "score",
     "subset",
 ]
+
+
+class CachedTextEmbedder:
+    """``embedder`` whose ``embed_text`` embeds each sentence once per run.
+
+    The paper, distractor and seeded scores and the latency probe all ask for the same few
+    sentences; every call with a new batch size would compile the text tower again.
+    """
+
+    def __init__(self, embedder: Any):
+        self._embedder = embedder
+        self._cache: dict[str, np.ndarray] = {}
+        self.name = embedder.name
+
+    def embed_images(self, frames):
+        """The wrapped embedder's image embeddings."""
+        return self._embedder.embed_images(frames)
+
+    def embed_text(self, sentences: Sequence[str]) -> np.ndarray:
+        """float32[N, D]; sentences not seen yet are embedded together in one call."""
+        new = sorted(set(sentences) - set(self._cache))
+        if new:
+            self._cache.update(zip(new, np.asarray(self._embedder.embed_text(new)), strict=True))
+        return np.stack([self._cache[s] for s in sentences]).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
