@@ -3,7 +3,7 @@ a non-zero exit code, a traceback only with --debug / RZJAX_DEBUG=1 (fast: nothi
 
 import pytest
 
-from rzjax.completion.cli import UsageError, main
+from rzjax.completion.cli import UsageError, build_parser, compilation_cache_dir, main
 
 
 def error_lines(capsys):
@@ -68,7 +68,19 @@ def test_missing_weights_is_one_line(tmp_path, capsys, monkeypatch):
         raise ConnectionError("no network")
 
     monkeypatch.setattr("rzjax.clip.convert.download", offline)
-    code, lines = run(["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path)], capsys)
+    argv = ["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path), "--no-compilation-cache"]
+    code, lines = run(argv, capsys)
     assert code == 1 and len(lines) == 1, lines
     assert "--clip ViT-B-32" in lines[0] and "python -m rzjax.clip.convert" in lines[0]
     assert "--clip tiny-random" in lines[0] and hub.DEFAULT_SOURCES["ViT-B-32"] in lines[0]
+
+
+def test_compilation_cache_is_on_by_default():
+    def where(argv, env):
+        return compilation_cache_dir(build_parser().parse_args(argv), env)
+
+    assert where([], {"RZJAX_CACHE_DIR": "/c"}) == "/c/jax"
+    assert where([], {"JAX_COMPILATION_CACHE_DIR": "/j", "RZJAX_CACHE_DIR": "/c"}) == "/j"
+    assert where(["--compilation-cache", "/d"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) == "/d"
+    assert where(["--no-compilation-cache"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) is None
+    assert where([], {}).endswith("/.cache/rzjax/jax")

@@ -16,12 +16,12 @@ import math
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from rzjax.completion.paper import TASK_ORDER
 
-__all__ = ["UsageError", "build_parser", "load_embedder", "main"]
+__all__ = ["UsageError", "build_parser", "compilation_cache_dir", "load_embedder", "main"]
 
 PROG = "completion_sense"
 RANDOM_FIXTURE = "tiny-random"
@@ -116,12 +116,17 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"tiny CPU check: {RANDOM_FIXTURE} CLIP unless --clip is given, 200 bootstrap "
         "resamples, 3 latency repeats",
     )
-    p.add_argument(
+    cache = p.add_mutually_exclusive_group()
+    cache.add_argument(
         "--compilation-cache",
         default=None,
         metavar="DIR",
-        help="JAX persistent compilation cache (reruns skip the renderer's and CLIP's XLA "
-        "compile, most of a CPU run's time)",
+        help="JAX persistent compilation cache: reruns skip the renderer's and CLIP's XLA "
+        "compile, most of a CPU run (default $JAX_COMPILATION_CACHE_DIR, else "
+        "$RZJAX_CACHE_DIR/jax or ~/.cache/rzjax/jax)",
+    )
+    cache.add_argument(
+        "--no-compilation-cache", action="store_true", help="compile everything afresh"
     )
     p.add_argument(
         "--debug", action="store_true", help="show tracebacks of errors (or RZJAX_DEBUG=1)"
@@ -261,6 +266,22 @@ def _available_tasks(names: Sequence[str], skip: bool, height: int, width: int):
     return handles, missing
 
 
+def compilation_cache_dir(a: argparse.Namespace, env: Mapping[str, str]) -> str | None:
+    """Where the run keeps compiled XLA programs (None: nowhere).
+
+    On by default: on a CPU the paper table's time is almost all the renderer's compile (one
+    per task scene), which a rerun then skips.
+    """
+    if a.no_compilation_cache:
+        return None
+    if a.compilation_cache:
+        return a.compilation_cache
+    if env.get("JAX_COMPILATION_CACHE_DIR"):
+        return env["JAX_COMPILATION_CACHE_DIR"]
+    root = env.get("RZJAX_CACHE_DIR") or str(Path.home() / ".cache" / "rzjax")
+    return str(Path(root) / "jax")
+
+
 def _run(a: argparse.Namespace) -> int:
     fields = _validate(a)  # before the heavy imports: a bad flag answers at once
     clip_name = _clip_name(a)
@@ -271,8 +292,9 @@ def _run(a: argparse.Namespace) -> int:
     from rzjax.completion.figures import write_figures
     from rzjax.completion.report import write_tables
 
-    if a.compilation_cache:
-        jax.config.update("jax_compilation_cache_dir", a.compilation_cache)
+    cache_dir = compilation_cache_dir(a, os.environ)
+    if cache_dir:
+        jax.config.update("jax_compilation_cache_dir", cache_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     captioner = _import("--captioner", a.captioner) if a.captioner else None
     text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
