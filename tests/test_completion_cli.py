@@ -50,6 +50,13 @@ def test_bad_flag_is_one_line(argv, names, capsys):
         assert name in lines[0], (name, lines[0])
 
 
+def test_out_on_a_file_is_one_line(tmp_path, capsys):
+    f = tmp_path / "report.md"
+    f.write_text("not a folder")
+    code, lines = run(["--out", str(f)], capsys)
+    assert code == 1 and len(lines) == 1 and "is a file; pass a folder" in lines[0], lines
+
+
 def test_debug_shows_the_traceback(capsys, monkeypatch):
     with pytest.raises(UsageError, match="--seeds 1"):
         main(["--seeds", "1", "--debug"])

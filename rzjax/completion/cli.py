@@ -200,6 +200,12 @@ def _validate(a: argparse.Namespace) -> dict:
             f"--first-seed {a.first_seed}: the stored paper episodes start at seed 0; add "
             "--live-episodes to roll them out from another seed"
         )
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {a.out} is a file; pass a folder for the report and figures")
+    writable = next(p for p in (out, *out.parents) if p.exists())
+    if not os.access(writable, os.W_OK):
+        raise UsageError(f"--out {a.out}: {writable} is not writable; pass a folder you can write")
     names = [t.strip() for t in a.tasks.split(",") if t.strip()]
     unknown = [t for t in names if t not in tasks.names()]
     if unknown or not names:
