@@ -20,7 +20,6 @@ from rzjax.completion import episode_store as store
 from rzjax.completion import paper
 from rzjax.completion.benchmark import BenchConfig, run_benchmark
 from rzjax.completion.episodes import (
-    collect_episodes,
     default_task_loader,
     paper_fingerprint,
     stored_episodes,
@@ -149,17 +148,37 @@ def test_stored_states_match_the_task(handles, task):
             assert int(np.argmin(gap)) == k and (k > 0 or gap[0] < 1e-5), (task, k, gap)
 
 
-def test_stored_episode_is_what_a_rollout_gives_now(handles):
-    """Roll push_cube seed 0 out again in MJX: same keyframes as stored (catches a change of
-    the oracle, the dynamics or the reset that the model/config fingerprint cannot see)."""
+def test_stored_episode_is_what_a_rollout_gives_now(handles, bench):
+    """Roll push_cube seed 0 out again in MJX up to its 100 % keyframe (a control step): the
+    progress at every step and the final state match the stored ones. This catches a change of
+    the oracle, the dynamics or the reset that the model/config fingerprint cannot see; a plain
+    scan of the task's step (no keyframe bookkeeping) keeps the compile to one MJX step.
+
+    Unbatched (the stored rollout was vmapped; a vmapped MJX step compiles twice as long), so
+    float noise moves the pushed cube by millimetres and turns it by a degree (another CPU may
+    too): the checks are physical, 3 progress points and 1 cm for every body position, far
+    below what a changed oracle, reset or step gives (measured here: 0.010 and 2.2 mm).
+    """
     h = handles["push_cube"]
-    stored, rejected = stored_episodes(h)
-    valid, rej = collect_episodes(h, 1, paper.PAPER_STAGES, cache_dir=None, log=print)
-    assert [e.seed for e in valid] == [e.seed for e in stored]
-    assert [e.seed for e in rej] == rejected
-    new, old = valid[0], stored[0]
-    np.testing.assert_allclose(new.steps, old.steps, atol=0.5)
-    np.testing.assert_allclose(new.progress, old.progress, atol=0.02)
-    np.testing.assert_allclose(new.states["qpos"], old.states["qpos"], atol=2e-3)
-    # Same states give the same frames (bit-exact on the machine that stored them).
-    assert np.mean(new.frames != old.frames) < 0.01
+    (old,) = [e for e in bench[0].paper_episodes if e.task == "push_cube"]
+    n = int(old.steps[-1])
+    assert n == old.steps[-1], old.steps  # the 100 % keyframe of push_cube is a control step
+
+    @jax.jit
+    def rollout(rng):
+        state = h.env.reset(rng)
+
+        def body(carry, _):
+            state, ostate = carry
+            action, ostate = h.oracle.act(ostate, state)
+            state = h.env.step(state, action)
+            return (state, ostate), h.env.progress(state)
+
+        (state, _), trace = jax.lax.scan(body, (state, h.oracle.init(state)), None, length=n)
+        return state.pipeline_state.xpos, trace
+
+    xpos, trace = rollout(jax.random.PRNGKey(old.seed))
+    print("max |d progress|", np.abs(trace - old.trace[1 : n + 1]).max())
+    print("max |d body xpos|", np.abs(xpos - old.states["xpos"][-1]).max())
+    np.testing.assert_allclose(np.asarray(trace), old.trace[1 : n + 1], atol=0.03)
+    np.testing.assert_allclose(np.asarray(xpos), old.states["xpos"][-1], atol=0.01)
