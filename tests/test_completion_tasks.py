@@ -4,7 +4,7 @@ The paper episodes come from the stored keyframe states (rzjax/assets/completion
 module-scoped run only renders them (no physics). Separate checks tie the stored states to the
 tasks as they are now: their progress (CPU MuJoCo forward + the task's ``progress``) must match
 what was stored and the nominal stages, and one episode is rolled out again in MJX and must
-give the same keyframes (the only test here that compiles a rollout).
+follow the stored one (the only test here that compiles MJX physics).
 """
 
 import time
