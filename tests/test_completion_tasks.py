@@ -1,36 +1,50 @@
-"""The benchmark end to end on the real MJX tasks with the tiny random-weight CLIP (CPU).
+"""The benchmark on the real MJX tasks with the tiny random-weight CLIP (CPU).
 
-One module-scoped run (every registered task, 2 seeds, so the paper set, the 11-stage seeded
-variant and the distractor variant all come from one vmapped rollout per task) feeds all tests.
+The paper episodes come from the stored keyframe states (rzjax/assets/completion/), so the
+module-scoped run only renders them (no physics). Separate checks tie the stored states to the
+tasks as they are now: their progress (CPU MuJoCo forward + the task's ``progress``) must match
+what was stored and the nominal stages, and one episode is rolled out again in MJX and must
+follow the stored one (the only test here that compiles MJX physics).
 """
 
 import time
 
+import jax
+import mujoco
 import numpy as np
 import pytest
+from brax.envs.base import State
+from mujoco import mjx
 
-from rzjax.completion.episodes import default_task_loader
+from rzjax.completion import episode_store as store
+from rzjax.completion import paper
+from rzjax.completion.benchmark import BenchConfig, run_benchmark
+from rzjax.completion.episodes import (
+    default_task_loader,
+    paper_fingerprint,
+    stored_episodes,
+    task_fingerprint,
+)
 from rzjax.completion.figures import write_figures
-from rzjax.completion.runner import BenchConfig, run_benchmark
-from rzjax.completion.score import TASK_ORDER
-from rzjax.completion.tables import write_tables
+from rzjax.completion.paper import TASK_ORDER
+from rzjax.completion.report import write_tables
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def bench(tmp_path_factory):
+def handles():
+    return {t: default_task_loader(t) for t in TASK_ORDER}
+
+
+@pytest.fixture(scope="module")
+def bench(handles, tmp_path_factory):
     from rzjax import clip as rzclip
     from rzjax.reward.embedder import ClipEmbedder
 
     out = tmp_path_factory.mktemp("completion_sense")
     t0 = time.perf_counter()
-    handles = {t: default_task_loader(t) for t in TASK_ORDER}
-    # A task whose oracle stops succeeding is dropped and listed in res.missing_tasks, so the
-    # other tests still run; test_every_paper_task_succeeds below then fails and names it.
-    cfg = BenchConfig(
-        tasks=tuple(handles), seeds=2, n_boot=200, latency_repeats=2, skip_failed_tasks=True
-    )
+    cfg = BenchConfig(tasks=tuple(handles), run_seeded=False, n_boot=200, latency_repeats=2)
     res = run_benchmark(
         cfg,
         ClipEmbedder(rzclip.tiny_random(0)),
@@ -45,50 +59,126 @@ def bench(tmp_path_factory):
 def test_pipeline_writes_table_and_figures(bench):
     res, paths, elapsed = bench
     print(f"completion-sense pipeline on {res.tasks}: {elapsed:.1f}s, timings {res.timings}")
-    for key in ("md", "table", "seeded", "episodes", "json", "keyframes", "potentials", "seeded"):
+    for key in ("md", "table", "seeded", "episodes", "json", "keyframes", "potentials"):
         assert paths[key].is_file() and paths[key].stat().st_size > 0, key
     md = paths["md"].read_text()
     assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in md
     assert "quoted (paper Tab. 2" in md and "13/18" in md
-    # paper set: drawer x2, anymal, push, peg, stack (6 episodes, 18 transitions) when all succeed
+    # paper set: drawer x2, anymal, push, peg, stack (6 episodes, 18 transitions)
     expected = [t for t in TASK_ORDER for _ in range(2 if t == "open_drawer" else 1)]
-    expected = [t for t in expected if t in res.tasks]
     assert [e.task for e in res.paper_episodes] == expected
     n_tr = sum(s.metrics.n_transitions for s in res.paper["clip_direct_a0.7"])
-    assert n_tr == 3 * len(expected) and f"{n_tr} forward transitions" in md
-    # Everything but the (cached, compile-bound) MJX rollouts: embed, score, time, write.
-    assert elapsed - res.timings["episodes_s"] < 120, (elapsed, res.timings)
+    assert n_tr == 18 and "18 forward transitions" in md
+    assert not res.missing_tasks and not res.seeded
     for line in paths["table"].read_text().splitlines()[1:]:
         assert ("quoted" in line) != ("RANDOM WEIGHTS" in line), line  # never labelled CLIP
+    # Rendering stored states, not rolling out: the whole run is seconds, not minutes.
+    assert res.timings["total_s"] < 240, res.timings
 
 
 def test_keyframe_progress_near_nominal_stages(bench):
     res, _, _ = bench
     for e in res.paper_episodes:
         assert e.success and e.valid, (e.task, e.seed)
+        assert e.frames.shape == (4, 224, 224, 3) and e.frames.dtype == np.uint8
         # 0 % is the reset frame by definition (stack_cube's progress there is ~0.11: its reach
         # term is already partly satisfied); 33/66/100 % must be within 3 points.
         assert e.steps[0] == 0
         err = np.abs(e.progress[1:] - np.asarray([0.33, 0.66, 1.0]))
         assert err.max() <= 0.03, (e.task, e.seed, e.progress.tolist(), e.steps.tolist())
         assert np.all(np.diff(e.steps) >= 0), (e.task, e.steps.tolist())
-    drawers = [e for e in res.paper_episodes if e.task == "open_drawer"]
-    if drawers:  # two different initial configurations
-        a, b = drawers
-        assert a.seed != b.seed and not np.array_equal(a.frames[0], b.frames[0])
+        assert e.frames[0].std() > 0 and not np.array_equal(e.frames[0], e.frames[-1])
+    a, b = [e for e in res.paper_episodes if e.task == "open_drawer"]
+    assert a.seed != b.seed and not np.array_equal(a.frames[0], b.frames[0])  # two configurations
 
 
-def test_every_paper_task_succeeds(bench):
+def test_paper_distractor_variant(bench):
     res, _, _ = bench
-    assert not res.missing_tasks, res.missing_tasks
+    goals = {s.task: s.goal for s in res.paper_distractor["clip_direct_a0.7"]}
+    assert set(goals) == set(res.tasks) and all(goals[t] != res.goals[t] for t in res.tasks)
+    assert len(res.paper_distractor["vlmrm_a0.5"]) == 6
 
 
-def test_seeded_and_distractor_variants(bench):
-    res, _, _ = bench
-    n_tasks = len(res.tasks)
-    for key in ("clip_direct_a0.7", "vlmrm_a0.5"):
-        assert len(res.seeded[key]) == 2 * n_tasks
-        assert all(len(s.stages) == 11 for s in res.seeded[key])
-        assert len(res.seeded_distractor[key]) == 2 * n_tasks
-    goals = {s.task: s.goal for s in res.seeded_distractor["clip_direct_a0.7"]}
-    assert all(goals[t] != res.goals[t] for t in res.tasks)
+def test_changed_task_is_refused(handles):
+    """Another config or model gives another fingerprint, and the stored states are refused."""
+    import dataclasses
+
+    import rzjax.tasks as tasks
+
+    h = handles["push_cube"]
+    assert task_fingerprint("push_cube", tasks.make("push_cube")) == h.fingerprint
+    changed = task_fingerprint("push_cube", tasks.make("push_cube", sim_dt=0.004))
+    assert changed != h.fingerprint
+    with pytest.raises(store.StaleEpisodesError, match=r"'push_cube'.*--regenerate"):
+        stored_episodes(dataclasses.replace(h, fingerprint=changed))
+
+
+def _forwarded(handle, states, k):
+    """mjx.Data of keyframe ``k`` rebuilt from its physical state by CPU MuJoCo's mj_forward."""
+    m = handle.env.mj_model
+    d = mujoco.MjData(m)
+    for field in store.STATE_FIELDS:
+        if np.ndim(states[field][k]) == 0:  # time
+            setattr(d, field, float(states[field][k]))
+        else:
+            getattr(d, field)[...] = states[field][k]
+    mujoco.mj_forward(m, d)
+    return mjx.put_data(m, d)
+
+
+@pytest.mark.parametrize("task", TASK_ORDER)
+def test_stored_states_match_the_task(handles, task):
+    """The task's own progress of each stored state matches the stored progress and stage."""
+    h = handles[task]
+    entry = store.read_store(store.default_store_path(), task, paper_fingerprint(h))
+    progress = jax.jit(h.env.progress)
+    for ep in entry["episodes"]:
+        states = ep["states"]
+        for k, nominal in enumerate(paper.PAPER_STAGES):
+            data = _forwarded(h, states, k)
+            # progress reads pipeline_state; anymal_reach's falls back from info to |goal xy|.
+            p = float(progress(State(data, np.zeros(1), 0.0, 0.0, {}, {})))
+            # Stored poses lag qpos by one physics substep (see POSE_FIELDS): a few points.
+            assert abs(p - float(ep["progress"][k])) <= 0.03, (task, int(ep["seed"]), k, p)
+            if k:
+                assert abs(p - nominal) <= 0.05, (task, int(ep["seed"]), k, p)
+            # The stored poses are this keyframe's (one substep behind qpos): nearer than any
+            # other keyframe's, and exact at the reset frame.
+            gap = np.abs(np.asarray(data.geom_xpos)[None] - states["geom_xpos"]).max(axis=(1, 2))
+            assert int(np.argmin(gap)) == k and (k > 0 or gap[0] < 1e-5), (task, k, gap)
+
+
+def test_stored_episode_is_what_a_rollout_gives_now(handles, bench):
+    """Roll push_cube seed 0 out again in MJX up to its 100 % keyframe (a control step): the
+    progress at every step and the final state match the stored ones. This catches a change of
+    the oracle, the dynamics or the reset that the model/config fingerprint cannot see; a plain
+    scan of the task's step (no keyframe bookkeeping) keeps the compile to one MJX step.
+
+    Unbatched (the stored rollout was vmapped; a vmapped MJX step compiles twice as long), so
+    float noise moves the pushed cube by millimetres and turns it by a degree (another CPU may
+    too): the checks are physical, 3 progress points and 1 cm for every body position, far
+    below what a changed oracle, reset or step gives (measured here: 0.010 and 2.2 mm).
+    """
+    h = handles["push_cube"]
+    (old,) = [e for e in bench[0].paper_episodes if e.task == "push_cube"]
+    n = int(old.steps[-1])
+    assert n == old.steps[-1], old.steps  # the 100 % keyframe of push_cube is a control step
+
+    @jax.jit
+    def rollout(rng):
+        state = h.env.reset(rng)
+
+        def body(carry, _):
+            state, ostate = carry
+            action, ostate = h.oracle.act(ostate, state)
+            state = h.env.step(state, action)
+            return (state, ostate), h.env.progress(state)
+
+        (state, _), trace = jax.lax.scan(body, (state, h.oracle.init(state)), None, length=n)
+        return state.pipeline_state.xpos, trace
+
+    xpos, trace = rollout(jax.random.PRNGKey(old.seed))
+    print("max |d progress|", np.abs(trace - old.trace[1 : n + 1]).max())
+    print("max |d body xpos|", np.abs(xpos - old.states["xpos"][-1]).max())
+    np.testing.assert_allclose(np.asarray(trace), old.trace[1 : n + 1], atol=0.03)
+    np.testing.assert_allclose(np.asarray(xpos), old.states["xpos"][-1], atol=0.01)

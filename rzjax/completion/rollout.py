@@ -30,7 +30,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["RolloutResult", "make_rollout", "render_keyframes"]
+__all__ = ["END_TOL", "RolloutResult", "make_rollout", "render_keyframes"]
+
+END_TOL = 0.03  # the 100 % keyframe needs progress >= 1 - END_TOL (and success)
 
 
 class RolloutResult(NamedTuple):
@@ -71,7 +73,7 @@ def make_rollout(
     oracle: Any,
     stages: Sequence[float],
     n_steps: int,
-    end_tol: float = 0.03,
+    end_tol: float = END_TOL,
     substeps: bool | None = None,
 ) -> Callable[[jax.Array], RolloutResult]:
     """Build a pure ``rng -> RolloutResult`` running ``oracle`` on ``env`` for ``n_steps``.
@@ -226,4 +228,6 @@ def _select_batched(mask: jax.Array, new: Any, old: Any) -> Any:
 
 def render_keyframes(render_fn: Callable[[Any], jax.Array], keyframe_data: Any) -> jax.Array:
     """Render a [K, ...] stack of ``mjx.Data`` with a pure per-frame ``render_fn``."""
-    return jax.vmap(render_fn)(keyframe_data)
+    # lax.map, not vmap: the same frames (bit for bit), and XLA compiles the renderer for one
+    # frame, ~1.5x faster on a CPU (the renderer's compile dominates the stored-episode path).
+    return jax.lax.map(render_fn, keyframe_data)

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rzjax.completion.episodes import Episode, select_stages
 from rzjax.completion.methods import (
     Captioner,
     Method,
@@ -17,8 +16,13 @@ from rzjax.completion.methods import (
     episode_potentials,
 )
 from rzjax.completion.metrics import EPSILON, EpisodeMetrics, episode_metrics
+from rzjax.completion.paper import TASK_ORDER
+
+if TYPE_CHECKING:  # type hints only: episodes sit in the layer below the benchmark, beside this
+    from rzjax.completion.episodes import Episode
 
 __all__ = [
+    "CachedTextEmbedder",
     "EmbeddedEpisodes",
     "EpisodeScore",
     "distractor_goals",
@@ -27,9 +31,29 @@ __all__ = [
     "subset",
 ]
 
-# Canonical task order; the distractor of a task is the next present task's goal (cyclic), so
-# every task gets a goal about different objects.
-TASK_ORDER = ("open_drawer", "anymal_reach", "push_cube", "peg_insertion", "stack_cube")
+
+class CachedTextEmbedder:
+    """``embedder`` whose ``embed_text`` embeds each sentence once per run.
+
+    The paper, distractor and seeded scores and the latency probe all ask for the same few
+    sentences; every call with a new batch size would compile the text tower again.
+    """
+
+    def __init__(self, embedder: Any):
+        self._embedder = embedder
+        self._cache: dict[str, np.ndarray] = {}
+        self.name = embedder.name
+
+    def embed_images(self, frames):
+        """The wrapped embedder's image embeddings."""
+        return self._embedder.embed_images(frames)
+
+    def embed_text(self, sentences: Sequence[str]) -> np.ndarray:
+        """float32[N, D]; sentences not seen yet are embedded together in one call."""
+        new = sorted(set(sentences) - set(self._cache))
+        if new:
+            self._cache.update(zip(new, np.asarray(self._embedder.embed_text(new)), strict=True))
+        return np.stack([self._cache[s] for s in sentences]).astype(np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,8 +115,8 @@ def subset(
     eps, img, cap = [], [], []
     for i in idx:
         ep = embedded.episodes[i]
-        eps.append(select_stages(ep, stages))  # validates the stages first
-        k = np.array([int(np.flatnonzero(np.isclose(ep.stages, s, atol=1e-6))[0]) for s in stages])
+        k = ep.stage_indices(stages)
+        eps.append(ep.at_stages(stages))
         img.append(embedded.image_emb[i][k])
         if embedded.caption_emb is not None:
             cap.append(embedded.caption_emb[i][k])
