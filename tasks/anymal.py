@@ -1,10 +1,11 @@
 """ANYmal C as an MJX-friendly MJCF, built once from example-robot-data's URDF and cached.
 
 Built with ``mujoco.MjSpec`` from ``anymal_c_simple_description/urdf/anymal.urdf``; nothing from
-the package is copied into the repo, and the compiled MJCF is cached under
-``cache.cached_xml("anymal_c_v1")`` so a machine without example-robot-data can load it.
+the package is copied into the repo, and the compiled MJCF is cached under ``MODEL_KEY`` (a hash
+of this module's source, see ``cache.source_key``) so a machine without example-robot-data can
+load it.
 
-Choices (ManiSkill constants from maniskill_tasks.md §6.2 / §11):
+Choices (constants from ManiSkill's ``anymal_c.py`` and ``quadruped_reach.py``):
 
 - Floating base (free joint ``root``); fixed URDF links fuse into their parents (13 bodies).
 - Inertia from the URDF only (``inertiafromgeom=false``; total 52.1 kg as in ManiSkill). The
@@ -14,7 +15,7 @@ Choices (ManiSkill constants from maniskill_tasks.md §6.2 / §11):
   (all HAA, then all HFE, then all KFE); actuators follow it, so ``ctrl[i]`` drives
   ``JOINTS[i]``.
 - Position actuators kp 80, kv 2, force ±100 N·m; targets are not clipped (as ManiSkill).
-- Gravity, ManiSkill's rule (§6.2, §11.3): only the ``base`` link's own 6.222 kg feels gravity.
+- Gravity, ManiSkill's rule: only the ``base`` link's own 6.222 kg feels gravity.
   In MuJoCo the base body is fused with its fixed children (26.37 kg), so it gets
   ``gravcomp = 1 - 6.222 / m_base`` and every leg body ``gravcomp = 1``. This is not a
   deviation; with full gravity the ±0.225 rad delta actions (at most 18 N·m of PD torque)
@@ -32,6 +33,7 @@ Choices (ManiSkill constants from maniskill_tasks.md §6.2 / §11):
 from __future__ import annotations
 
 import re
+import sys
 
 import mujoco
 import numpy as np
@@ -56,7 +58,6 @@ __all__ = [
     "anymal_xml",
 ]
 
-MODEL_KEY = "anymal_c_v1"
 LEGS = ("LF", "RF", "LH", "RH")
 JOINTS = tuple(f"{leg}_{j}" for j in ("HAA", "HFE", "KFE") for leg in LEGS)
 STANDING_QPOS = (0.03, -0.03, 0.03, -0.03, 0.4, 0.4, -0.4, -0.4, -0.8, -0.8, 0.8, 0.8)
@@ -179,7 +180,7 @@ def anymal_spec() -> mujoco.MjSpec:
 
 
 def _set_gravity_rule(spec: mujoco.MjSpec) -> None:
-    """ManiSkill's gravity: only the base link's own mass is pulled down (§6.2)."""
+    """ManiSkill's gravity: only the base link's own mass is pulled down."""
     model = spec.compile()  # fused masses are known only after compiling
     for b in range(1, model.nbody):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
@@ -205,14 +206,10 @@ def _build_xml() -> str:
     return spec.to_xml()
 
 
+# Everything the cached MJCF depends on is in this module (its only import is ``cache``).
+MODEL_KEY = cache.source_key("anymal_c", sys.modules[__name__])
+
+
 def anymal_xml() -> str:
     """The robot's MJCF text (cached; built from example-robot-data on a cache miss)."""
-    try:
-        return cache.cached_xml(MODEL_KEY, _build_xml)
-    except FileNotFoundError:
-        # Two processes (pytest -n 2) building the entry at once share one ".tmp" name in
-        # cache.cached_xml; the loser's rename fails although the entry now exists.
-        path = cache.cache_dir() / f"{MODEL_KEY}.xml"
-        if path.is_file():
-            return path.read_text()
-        raise
+    return cache.cached_xml(MODEL_KEY, _build_xml)

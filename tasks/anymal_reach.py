@@ -1,6 +1,6 @@
 """AnymalC-Reach-v1 in MJX: walk ANYmal C's base to within 0.35 m of a goal on flat ground.
 
-ManiSkill ``quadruped_reach.py`` / ``anymal_c.py`` (maniskill_tasks.md section 6):
+ManiSkill's ``quadruped_reach.py`` / ``anymal_c.py``:
 
 * Scene: flat checker ground at z = 0, ManiSkill's lights (ambient 0.3, directional lights
   along (1, 1, -1) and (0, 0, -1); their diffuse intensity is halved to 0.5 because MuJoCo-style
@@ -77,7 +77,7 @@ LIGHT_SCALE = 0.5
 
 @dataclasses.dataclass(frozen=True)
 class AnymalReachConfig(TaskConfig):
-    """AnymalC-Reach-v1 constants (ManiSkill section 6)."""
+    """AnymalC-Reach-v1 constants (ManiSkill's ``quadruped_reach.py``)."""
 
     episode_length: int = 200
     sim_dt: float = 0.0125  # 4 substeps per control step (PhysX: 0.01 s)

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import os
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 
 
 def cache_dir() -> Path:
@@ -30,6 +33,20 @@ def example_robot_data_dir() -> Path:
         f"{cache_dir()}; run `pip install example-robot-data` (or copy a cache built on another "
         "machine there, or point RZJAX_CACHE_DIR at one)."
     )
+
+
+def source_key(prefix: str, builder: ModuleType, *inputs) -> str:
+    """A cache key that changes with the builder module's source, ``inputs`` and MuJoCo.
+
+    Deriving the key from what the build reads (instead of a hand-bumped version) means an edit
+    to the build can never load a stale cached model. ``inputs`` are the values the module
+    imports from elsewhere (constants); their ``repr`` enters the hash. example-robot-data's
+    files do not: the cache exists for hosts without that package.
+    """
+    import mujoco
+
+    text = "\n".join([inspect.getsource(builder), repr(inputs), mujoco.__version__])
+    return f"{prefix}_{hashlib.sha256(text.encode()).hexdigest()[:12]}"
 
 
 def cached_xml(key: str, build: Callable[[], str]) -> str:

@@ -22,7 +22,8 @@ import dataclasses
 import jax.numpy as jnp
 
 from rzjax.tasks.base import Oracle
-from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
+from rzjax.tasks.panda_oracle import cartesian_action
+from rzjax.tasks.pose import mat_to_rotvec
 
 __all__ = ["DrawerOracleConfig", "oracle"]
 
@@ -91,8 +92,8 @@ def oracle(task, config: DrawerOracleConfig = DrawerOracleConfig()) -> Oracle:
         targets = jnp.stack([pre + c.staging[0] * low * slide, s["handle_pos"],
                              s["handle_pos"], pull_to, pull_to])
         grip = jnp.where(phase >= 2, c.grip_closed, 1.0)
-        action = pose_step_action(task.mjx_model, data, task.idx, targets[phase], grasp_mat,
-                                  grip, max_dp=max_dps[phase], max_dr=c.max_dr)
+        action = cartesian_action(task, data, targets[phase], grip, target_mat=grasp_mat,
+                                  max_dp=max_dps[phase], max_dr=c.max_dr)
         err = jnp.linalg.norm(targets[phase] - s["tcp_pos"])
         rot_err = jnp.linalg.norm(mat_to_rotvec(grasp_mat @ tcp_mat.T))
         done = jnp.stack([

@@ -47,15 +47,21 @@ def is_grasping(
     data: mjx.Data,
     idx: panda.PandaIndices,
     obj: int,
+    pads: tuple[int, int] | None = None,
     min_force: float = 0.5,
     max_angle_deg: float = 85.0,
 ) -> jax.Array:
     """ManiSkill's ``is_grasping``: each pad pushed by ``obj`` with >= ``min_force`` N, the
-    force within ``max_angle`` of that finger's opening direction (left +y, right -y)."""
+    force within ``max_angle`` of that finger's opening direction (left +y, right -y).
+
+    ``pads`` are the (left, right) geoms that make the fingers' contacts (default the box pads
+    ``idx.left_pad``, ``idx.right_pad``; ``panda_model.CAPSULE_PADS`` in stiff-grip models).
+    """
     opening = data.xmat[idx.hand_body][:, 1]  # hand +y = left finger's opening direction
     cos_max = math.cos(math.radians(max_angle_deg))
+    left, right = pads if pads is not None else (idx.left_pad, idx.right_pad)
     ok = jnp.asarray(True)
-    for pad, direction in ((idx.left_pad, opening), (idx.right_pad, -opening)):
+    for pad, direction in ((left, opening), (right, -opening)):
         f = contact_force_on(m, data, pad, obj)
         norm = jnp.linalg.norm(f)
         cos = f @ direction / jnp.maximum(norm, 1e-9)

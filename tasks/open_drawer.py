@@ -1,7 +1,7 @@
 """OpenCabinetDrawer-v1 in MJX, re-expressed with a Panda and a procedural cabinet.
 
 **Deviation (for the README): a different robot and different cabinets.** ManiSkill's task
-(maniskill_tasks.md section 5) drives a Fetch mobile manipulator to one of 25 downloaded
+(``open_cabinet_drawer.py``) drives a Fetch mobile manipulator to one of 25 downloaded
 PartNet-Mobility cabinets. Here the fixed Panda of the table tasks stands at ManiSkill's Panda
 base pose (-0.615, 0, 0) on the floor (z = 0, no table) with the ``panda`` rest keyframe
 (joint 7 = +pi/4) and N(0, 0.02) arm noise, and the cabinet is procedural: a static carcass of
@@ -24,7 +24,7 @@ show the cabinet at visibly different places and angles.
 
 Success (ManiSkill's code, not its docstring): q >= 0.75 travel and the drawer's linear speed
 <= 0.1 m/s (its angular speed is 0: the carcass is static and the drawer only slides).
-Dense reward (section 5.4, maximum 5, ``normalized`` = dense / 5), with the Panda TCP (finger
+Dense reward (ManiSkill's, maximum 5, ``reward`` = dense / 5), with the Panda TCP (finger
 midpoint) in place of Fetch's ``gripper_link``: d = |tcp - handle|, left = (0.75 travel - q) /
 (0.75 travel); reach = 1 - tanh(5 d), or 2 once left < 0.999; open = 2 (1 - left), or 3 once open
 enough; dense = reach + open, or 5 on success.
@@ -34,7 +34,7 @@ Observation (32): Panda qpos 9, qvel 9, tcp_pose 7, handle - tcp 3, drawer q 1, 
 
 Contacts are explicit pairs only: a capsule pad in each finger tip against the handle bar and the
 drawer front (friction 1.5, the average of the finger's 2.0 and the cabinet's 1.0; stiff solref
-0.01 and Panda joint armature 0.5, see ``peg_insertion.stiffen_panda``). Physics step 0.005 s
+0.01 and Panda joint armature 0.5: the stiff-grip Panda of ``panda_model``). Physics step 0.005 s
 (10 substeps per 0.05 s control step). ``progress`` = q / (0.75 travel), clipped to [0, 1]: the
 opening that ManiSkill's success asks for counts as complete, so progress 1 is success (minus
 the drawer's speed test), as the completion-sense benchmark's 100 % keyframe needs.
@@ -53,10 +53,11 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.tasks import panda, panda_model, scene
-from rzjax.tasks.base import MjxTask, TaskConfig
-from rzjax.tasks.panda_task import delta_pos_step, observed_state
-from rzjax.tasks.peg_insertion import PAIR_SOLIMP, PAIR_SOLREF, add_capsule_pads, stiffen_panda
+from rzjax.tasks import panda, scene
+from rzjax.tasks.base import TaskConfig
+from rzjax.tasks.panda_task import PandaTask
+from rzjax.tasks.pose import yaw_quat
+from rzjax.tasks.scene import pair_friction
 
 CARCASS_RGBA = (0.55, 0.38, 0.24, 1.0)  # walnut
 FRONT_RGBA = (0.80, 0.66, 0.47, 1.0)  # lighter oak drawer front
@@ -66,10 +67,9 @@ GAP = 0.004  # clearance between the drawer front and the carcass
 HANDLE_STANDOFF = 0.05  # handle bar centre in front of the drawer front
 HANDLE_HALF = (0.012, 0.012)  # bar half-sizes in depth and width; its half-height scales
 CABINET_FRICTION = 1.0
-PAD_FRICTION = 0.5 * (panda.FINGER_FRICTION + CABINET_FRICTION)
+PAD_FRICTION = pair_friction(panda.FINGER_FRICTION, CABINET_FRICTION)
 MIN_OPEN_FRAC = 0.75
 CABINET_LOCK = 1e4  # armature and damping of the carcass placement joints (float32-safe)
-REWARD_TERMS = ("reach", "open")
 
 __all__ = ["OpenDrawer", "OpenDrawerConfig", "drawer_terms", "sample_geometry"]
 
@@ -139,18 +139,20 @@ def drawer_terms(tcp_pos, handle_pos, q, qdot, travel):
     return {"reach": reach, "open": opened, "success": success, "dense": dense}
 
 
-class OpenDrawer(MjxTask):
+class OpenDrawer(PandaTask):
     """OpenCabinetDrawer-v1 (Panda, procedural cabinet): pull the drawer open (100 steps)."""
 
     name = "open_drawer"
     goal = "The cabinet drawer is fully open"
     camera = "render_camera"
     config_class = OpenDrawerConfig
+    reward_terms = ("reach", "open")
+    max_dense = 5.0
+    stiff_grip = True
 
     def __init__(self, config: OpenDrawerConfig = OpenDrawerConfig()):
         super().__init__(config)
         m = self._mj_model
-        self.idx = panda.PandaIndices.from_model(m)
         self.cab_qpos = int(m.jnt_qposadr[m.joint("cab_x").id])  # x, y, yaw are consecutive
         joint = m.joint("drawer_slide").id
         self.drawer_qpos = int(m.jnt_qposadr[joint])
@@ -163,7 +165,7 @@ class OpenDrawer(MjxTask):
         c: OpenDrawerConfig = self._config
         lay = drawer_layout(c)
         depth, width, height, dz = lay["depth"], lay["width"], lay["height"], lay["drawer_z"]
-        spec = panda_model.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = self._new_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
         scene.add_table_scene(spec, table=False)
         box = mujoco.mjtGeom.mjGEOM_BOX
         # MJX (3.17) does not carry a mocap body's pose to its child bodies, so the carcass is
@@ -224,23 +226,11 @@ class OpenDrawer(MjxTask):
         drawer.add_site(name="handle", pos=(hx, 0.0, 0.0), size=(0.005, 0, 0), group=4)
         scene.add_camera(spec, "render_camera", (-1.1, -0.9, 1.1), (-0.2, 0.05, 0.3), 1.0)
 
-        pads = add_capsule_pads(spec)
-        for g in spec.geoms:
-            g.contype, g.conaffinity = 0, 0
-        for pad in pads:
-            for obj in ("handle", "drawer_front"):
-                spec.add_pair(name=f"{pad}-{obj}", geomname1=pad, geomname2=obj, condim=3,
-                              friction=(PAD_FRICTION, PAD_FRICTION, 0.005, 0.0001, 0.0001),
-                              solref=PAIR_SOLREF, solimp=PAIR_SOLIMP)
-        stiffen_panda(spec)
+        self._set_contacts(spec, [(pad, obj, PAD_FRICTION) for pad in self.pad_names
+                                  for obj in ("handle", "drawer_front")])
         return spec.compile()
 
-    # -- Env API -----------------------------------------------------------------------------
-    @property
-    def action_size(self) -> int:
-        """pd_joint_delta_pos: 7 arm deltas + 1 gripper."""
-        return panda.ACTION_SIZE
-
+    # -- reset -------------------------------------------------------------------------------
     def cabinet_pose(self, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Sample the cabinet's (pos, yaw quat) so that the closed handle lands in the ranges."""
         c: OpenDrawerConfig = self._config
@@ -248,13 +238,13 @@ class OpenDrawer(MjxTask):
         dx = jax.random.uniform(k_dx, (), minval=c.handle_dx_range[0], maxval=c.handle_dx_range[1])
         y = jax.random.uniform(k_y, (), minval=c.handle_y_range[0], maxval=c.handle_y_range[1])
         yaw = jax.random.uniform(k_yaw, (), minval=c.yaw_range[0], maxval=c.yaw_range[1])
-        quat = jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
+        quat = yaw_quat(yaw)
         handle_local = jnp.asarray(self.layout["handle"], jnp.float32)
         handle_world = jnp.stack([panda.BASE_POS[0] + dx, y, handle_local[2]])
         pos = handle_world - bm.rotate(handle_local, quat)
         return pos, quat
 
-    def reset(self, rng: jax.Array) -> State:
+    def _sample(self, rng: jax.Array) -> mjx.Data:
         """Closed drawer, cabinet placed at random, Panda at rest with noise."""
         c: OpenDrawerConfig = self._config
         k_robot, k_cab = jax.random.split(rng)
@@ -265,15 +255,7 @@ class OpenDrawer(MjxTask):
         yaw = 2.0 * jnp.arctan2(cab_quat[3], cab_quat[0])
         qpos = qpos.at[self.cab_qpos:self.cab_qpos + 3].set(jnp.stack([cab_pos[0], cab_pos[1],
                                                                          yaw]))
-        data = mjx.make_data(self._mjx_model)
-        data = data.replace(
-            qpos=qpos, ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]))
-        data = mjx.forward(self._mjx_model, data)
-        return observed_state(self, data, REWARD_TERMS, 5.0)
-
-    def step(self, state: State, action: jax.Array) -> State:
-        """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
-        return delta_pos_step(self, state, action, REWARD_TERMS, 5.0)
+        return self._initial_data(qpos)
 
     def make_oracle(self):
         """The scripted solver (``rzjax.tasks.drawer_oracle``)."""
@@ -296,20 +278,13 @@ class OpenDrawer(MjxTask):
     def terms(self, data: mjx.Data) -> dict:
         """Reward terms and success for ``data``."""
         s = self.drawer_state(data)
-        return drawer_terms(s["tcp_pos"], s["handle_pos"], s["q"], s["qdot"],
-                            self._config.drawer_travel)
+        terms = drawer_terms(s["tcp_pos"], s["handle_pos"], s["q"], s["qdot"],
+                             self._config.drawer_travel)
+        return {**terms, "fail": jnp.asarray(False)}
 
-    def _observe(self, data: mjx.Data):
+    def _extra_obs(self, data: mjx.Data) -> jax.Array:
         s = self.drawer_state(data)
-        obs = jnp.concatenate([
-            data.qpos[jnp.asarray(self.idx.qpos)],
-            data.qvel[jnp.asarray(self.idx.dof)],
-            panda.tcp_pose(data, self.idx),
-            s["handle_pos"] - s["tcp_pos"],
-            s["q"][None],
-            s["handle_pos"],
-        ]).astype(jnp.float32)
-        return obs, self.terms(data)
+        return jnp.concatenate([s["handle_pos"] - s["tcp_pos"], s["q"][None], s["handle_pos"]])
 
     def progress(self, state: State) -> jax.Array:
         """Opening toward the success threshold, q / (0.75 travel), clipped to [0, 1]."""

@@ -1,6 +1,6 @@
 """Building the Panda (host side): example-robot-data's URDF -> MjSpec -> cached MJCF.
 
-Model (``panda_v1``):
+Model (cached under ``PANDA_KEY``, a hash of this module's source and build inputs):
 
 * Kinematics and inertias are read from ``panda_description/urdf/panda.urdf`` (the same arm
   as ManiSkill's ``panda_v2.urdf``); the fixed ``link8``/``hand`` joints are folded into one
@@ -18,6 +18,9 @@ Model (``panda_v1``):
 * Position actuators kp 1000, kv 100, force +-100 on the 7 arm joints and on each finger (the
   two finger actuators receive the same target, as ManiSkill's mimic controller).
 
+``new_panda_spec(stiff_grip=True)`` is the variant of the tasks that squeeze an object hard
+(peg_insertion, open_drawer): a capsule contact pad inside each rubber tip, every Panda joint at
+armature 0.5, and ``STIFF_CONTACT`` for the task's contact pairs (see ``add_capsule_pads``).
 
 Runtime constants and the pure-JAX controller helpers live in ``rzjax.tasks.panda``.
 """
@@ -25,6 +28,7 @@ Runtime constants and the pure-JAX controller helpers live in ``rzjax.tasks.pand
 from __future__ import annotations
 
 import math
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -43,9 +47,18 @@ from rzjax.tasks.panda import (
 )
 from rzjax.tasks.scene import HAND_BITS, ROBOT_BITS, VISUAL_BITS
 
-__all__ = ["new_panda_spec", "panda_mjcf"]
+__all__ = [
+    "BOX_PADS",
+    "CAPSULE_PADS",
+    "PANDA_KEY",
+    "STIFF_CONTACT",
+    "add_capsule_pads",
+    "contact_pads",
+    "new_panda_spec",
+    "panda_mjcf",
+    "stiffen_joints",
+]
 
-PANDA_KEY = "panda_v4"  # cache key of the built MJCF: bump when the build changes
 KP, KV, FORCE_LIMIT = 1000.0, 100.0, 100.0
 # Rotor inertia on the arm joints (Menagerie's Panda value). PhysX's reduced-coordinate drives
 # stay stable without it, but MuJoCo's force-limited kp=1000 drive on the light wrist joints
@@ -57,6 +70,17 @@ FINGER_ARMATURE = 0.1
 
 WHITE = (0.93, 0.93, 0.93, 1.0)
 DARK = (0.22, 0.22, 0.24, 1.0)
+
+BOX_PADS = ("left_pad", "right_pad")  # the URDF's rubber tips: the contact pads by default
+CAPSULE_PADS = ("left_cpad", "right_cpad")  # the contact pads of a stiff-grip model
+# Stiff pair contacts of a stiff-grip model (Menagerie's MJX Panda pad values): with MuJoCo's
+# default (0.02, 1) the fingers' 30-100 N PD push sinks through a 2 cm peg.
+STIFF_CONTACT = {"solref": (0.01, 1.0), "solimp": (0.99, 0.995, 0.001, 0.5, 2.0)}
+# Joint armature of a stiff-grip model, >= sim_dt * kv (0.5): under implicitfast the PD
+# damping kv=100 acts on an effective inertia M + dt kv, so without armature a light finger or
+# wrist gets constraint forces sized for its tiny M and presses through contacts and its own
+# joint limits.
+STIFF_ARMATURE = 0.5
 
 
 def _read_stl(path: Path) -> np.ndarray:
@@ -266,16 +290,33 @@ def _add_link_visual(body, verts: np.ndarray, name: str, ring: bool) -> None:
         )
 
 
+# Everything the cached MJCF depends on: this module's source and the constants it imports.
+PANDA_KEY = cache.source_key(
+    "panda",
+    sys.modules[__name__],
+    FINGER_FRICTION,
+    FINGER_JOINTS,
+    GRIPPER_HIGH,
+    GRIPPER_LOW,
+    JOINTS,
+    TCP_OFFSET,
+    HAND_BITS,
+    ROBOT_BITS,
+    VISUAL_BITS,
+)
+
+
 def panda_mjcf() -> str:
     """The cached Panda MJCF text (built from example-robot-data on a cache miss)."""
     return cache.cached_xml(PANDA_KEY, _build_panda_xml)
 
 
-def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
+def new_panda_spec(pos=BASE_POS, *, stiff_grip: bool = False, **solver) -> mujoco.MjSpec:
     """A task spec that starts as the Panda (base at ``pos``) with the tasks' solver options.
 
     Building on the robot spec (rather than attaching it to a scene spec) keeps the original
     names without MjSpec's empty-prefix attach warning. ``solver`` goes to ``scene.set_solver``.
+    ``stiff_grip`` adds the capsule pads and the stiff armature (see the module docstring).
     """
     from rzjax.tasks.scene import set_solver
 
@@ -283,4 +324,42 @@ def new_panda_spec(pos=BASE_POS, **solver) -> mujoco.MjSpec:
     spec.modelname = "task"
     spec.body("panda_link0").pos = tuple(float(x) for x in pos)
     set_solver(spec, **solver)
+    if stiff_grip:
+        add_capsule_pads(spec)
+        stiffen_joints(spec)
     return spec
+
+
+def contact_pads(stiff_grip: bool) -> tuple[str, str]:
+    """Names of the (left, right) geoms that make the fingers' contacts."""
+    return CAPSULE_PADS if stiff_grip else BOX_PADS
+
+
+def stiffen_joints(spec: mujoco.MjSpec, armature: float = STIFF_ARMATURE) -> None:
+    """Give every Panda joint ``armature`` so contacts hold against its implicit PD damping."""
+    for name in JOINTS:
+        spec.joint(name).armature = armature
+
+
+def add_capsule_pads(spec: mujoco.MjSpec) -> tuple[str, str]:
+    """Add a capsule contact pad inside each finger's rubber tip; returns their geom names.
+
+    The capsule runs along the finger's x (across the tip), its inner surface flush with the
+    box pad's. Capsule-box contacts are analytic in MJX; the box-box pad contact let a
+    squeezed peg be ejected there. The capsules collide only through the task's pairs.
+    """
+    for name, side, sign in zip(CAPSULE_PADS, ("left", "right"), (1.0, -1.0), strict=True):
+        pad = spec.geom(f"{side}_pad")
+        y, z = sign * 0.0076, float(pad.pos[2])
+        spec.body(f"panda_{side}finger").add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            size=(0.0076, 0.0, 0.0),
+            fromto=(-0.008, y, z, 0.008, y, z),
+            group=3,
+            rgba=(0, 0, 0, 0),
+            density=0.0,
+            friction=(FINGER_FRICTION, 0.005, 0.0001),
+            **VISUAL_BITS,
+        )
+    return CAPSULE_PADS

@@ -1,4 +1,5 @@
-"""Building blocks of the scripted Panda oracles: top-down TCP poses and rate-limited IK steps."""
+"""The Cartesian step every scripted Panda oracle acts through: a rate-limited TCP pose target
+turned into an 8-D pd_joint_delta_pos action by one damped-least-squares IK step (pure JAX)."""
 
 from __future__ import annotations
 
@@ -6,24 +7,15 @@ import jax
 import jax.numpy as jnp
 
 from rzjax.tasks import panda
+from rzjax.tasks.pose import clip_norm, down_mat, mat_to_rotvec, rotvec_to_mat, wrap_angle
 
-__all__ = ["down_mat", "move_action", "tcp_yaw", "wrap_angle", "wrap_yaw_quarter"]
+__all__ = ["TOP_DOWN", "cartesian_action", "tcp_yaw"]
 
-
-def down_mat(yaw: jax.Array | float = 0.0) -> jax.Array:
-    """TCP frame pointing down (z = -world z), its x axis at ``yaw`` about world z.
-
-    ``yaw = 0`` is the rest pose's TCP frame diag(1, -1, -1); the fingers open along its y.
-    """
-    c, s = jnp.cos(yaw), jnp.sin(yaw)
-    rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return rz @ jnp.diag(jnp.array([1.0, -1.0, -1.0]))
-
-
-def wrap_yaw_quarter(yaw: jax.Array) -> jax.Array:
-    """A cube's yaw folded into [-pi/4, pi/4] (its four faces are equivalent for a grasp)."""
-    q = jnp.pi / 2
-    return yaw - q * jnp.round(yaw / q)
+# Settings of the cube oracles, whose TCP always points down at the table: xy and z limited
+# separately so a height correction is never diluted by travel; the arm action scaled as a
+# whole (not clipped per joint) so its joint-space direction is kept; a lighter IK damping
+# and rotation weight than the free-orientation oracles (peg, drawer), as tuned for them.
+TOP_DOWN = {"split_z": True, "damping": 0.02, "rot_weight": 0.5, "preserve_direction": True}
 
 
 def tcp_yaw(task, data) -> jax.Array:
@@ -32,49 +24,63 @@ def tcp_yaw(task, data) -> jax.Array:
     return jnp.arctan2(x[1], x[0])
 
 
-def move_action(
+def _limited_step(err: jax.Array, max_dp, split_z: bool) -> jax.Array:
+    """The TCP translation of one step: ``err`` cut to ``max_dp`` m (xy and z apart if asked)."""
+    if not split_z:
+        return clip_norm(err, max_dp)
+    xy_norm = jnp.sqrt(jnp.sum(err[:2] ** 2) + 1e-12)
+    return jnp.concatenate(
+        [err[:2] * jnp.minimum(1.0, max_dp / xy_norm), jnp.clip(err[2:], -max_dp, max_dp)]
+    )
+
+
+def cartesian_action(
     task,
     data,
     target_pos: jax.Array,
-    yaw: jax.Array | float,
     gripper: jax.Array | float,
     *,
-    max_dp: jax.Array | float = 0.04,
-    max_dyaw: float = 0.06,
-    gain: jax.Array | float = 2.0,
+    target_mat: jax.Array | None = None,
+    yaw: jax.Array | float | None = None,
+    max_dp: jax.Array | float = 0.05,
+    max_dr: jax.Array | float = 0.25,
+    split_z: bool = False,
+    damping: float = 0.05,
+    rot_weight: float = 1.0,
+    gain: jax.Array | float = 1.0,
+    preserve_direction: bool = False,
 ) -> jax.Array:
-    """8-D action stepping a downward TCP at most ``max_dp`` m (in xy, and in z) and
-    ``max_dyaw`` rad toward position ``target_pos`` and yaw ``yaw`` (see ``down_mat``).
+    """8-D action moving the TCP toward a pose by at most ``max_dp`` m and ``max_dr`` rad.
 
-    Limiting the Cartesian error before the damped-least-squares step keeps the TCP near a
-    straight line, and limiting the yaw step keeps the slow wrist from throttling the
-    translation; the arm action is scaled as a whole (not clipped per joint) so its
-    joint-space direction is kept. ``gain`` 2 compensates the drives' lag: with kp 1000 and
-    kv 100 a joint covers only about half of a commanded delta within one 0.05 s step.
+    The orientation is either ``target_mat`` (any 3x3 TCP frame; the rotation error is cut as
+    an axis-angle vector, so the hand turns about one axis) or ``yaw`` (a downward TCP,
+    ``down_mat(yaw)``; only the yaw is stepped, so the slow wrist does not throttle the
+    translation). Limiting the Cartesian error before the IK step keeps the TCP near a
+    straight line, which per-joint clipping alone would bend. ``gripper`` is the raw gripper
+    action; ``damping``, ``rot_weight``, ``gain`` and ``preserve_direction`` go to
+    ``panda.ik_action`` (``gain`` 2 compensates the drives' lag: with kp 1000 and kv 100 a
+    joint covers only about half of a commanded delta within one 0.05 s step).
     """
+    if (target_mat is None) == (yaw is None):
+        raise ValueError("cartesian_action takes exactly one of target_mat and yaw")
     pos = data.site_xpos[task.idx.tcp_site]
-    err = target_pos - pos
-    # xy and z are limited separately so a height correction is never diluted by travel.
-    xy_norm = jnp.sqrt(jnp.sum(err[:2] ** 2) + 1e-12)
-    step = jnp.concatenate(
-        [err[:2] * jnp.minimum(1.0, max_dp / xy_norm), jnp.clip(err[2:], -max_dp, max_dp)]
-    )
-    cur = tcp_yaw(task, data)
-    dyaw = jnp.clip(wrap_angle(yaw - cur), -max_dyaw, max_dyaw)
+    step_pos = pos + _limited_step(target_pos - pos, max_dp, split_z)
+    if yaw is None:
+        cur = data.site_xmat[task.idx.tcp_site].reshape(3, 3)
+        w = clip_norm(mat_to_rotvec(target_mat @ cur.T), max_dr)
+        step_mat = rotvec_to_mat(w) @ cur
+    else:
+        cur_yaw = tcp_yaw(task, data)
+        step_mat = down_mat(cur_yaw + jnp.clip(wrap_angle(yaw - cur_yaw), -max_dr, max_dr))
     return panda.ik_action(
         task.mjx_model,
         data,
         task.idx,
-        pos + step,
-        down_mat(cur + dyaw),
+        step_pos,
+        step_mat,
         jnp.asarray(gripper, jnp.float32),
-        damping=0.02,
-        rot_weight=0.5,
+        damping=damping,
+        rot_weight=rot_weight,
         gain=gain,
-        preserve_direction=True,
+        preserve_direction=preserve_direction,
     )
-
-
-def wrap_angle(x: jax.Array) -> jax.Array:
-    """Angle wrapped to [-pi, pi)."""
-    return (x + jnp.pi) % (2 * jnp.pi) - jnp.pi

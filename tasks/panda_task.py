@@ -1,10 +1,19 @@
-"""Shared reset/step plumbing of the table-top Panda tasks (push_cube, stack_cube).
+"""The one base of the four Panda tasks (push_cube, stack_cube, peg_insertion, open_drawer).
 
-A subclass builds its model, samples an initial ``mjx.Data`` and computes its task terms;
-this class turns them into Brax states: the ManiSkill observation prefix (9 qpos, 9 qvel),
-``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``), ``done`` on fail
-(and on success only with ``terminate_on_success``, see ``TaskConfig``), every reward term as
-``metrics['reward/<term>']`` and NaN handling.
+A subclass builds its model on ``_new_spec`` / ``_set_contacts``, samples an initial
+``mjx.Data`` (``_sample``, finished by ``_initial_data``) and computes its task terms
+(``terms``) and observation block (``_extra_obs``); this class turns them into Brax states:
+
+* observation: ManiSkill's flat state, qpos 9, qvel 9, tcp_pose 7, then the task's block;
+* ``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``) after a step, 0 at
+  reset (a reset is no transition, as in Brax and MuJoCo Playground); ``done`` on fail, and on
+  success only with ``terminate_on_success`` (``tasks.base.episode_done``), 0 at reset;
+* metrics: every reward term as ``reward/<term>``, ``success``, ``fail``, ``dense``,
+  ``bad_action`` (a non-finite action was zeroed) and ``nan`` (``tasks.base.nan_guard``);
+  ``info`` holds nothing of the task's own (Brax's wrappers add theirs).
+
+Control is ManiSkill's ``pd_joint_delta_pos`` (``panda.joint_delta_ctrl``) for one 0.05 s step.
+``is_grasping`` is ManiSkill's grasp test on the model's contact pads.
 
 Kinematic quantities (TCP, object poses) are read from ``data.xpos``/``site_xpos`` after the
 last substep, i.e. they lag ``qpos`` by one physics substep (MuJoCo's ``mj_step`` semantics);
@@ -23,43 +32,28 @@ import mujoco
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.tasks import panda
+from rzjax.tasks import grasp, panda, panda_model, scene
 from rzjax.tasks.base import MjxTask, episode_done, nan_guard
 
-__all__ = ["PandaTask", "add_pairs", "pair_friction"]
-
-
-def pair_friction(mu_a: float, mu_b: float) -> float:
-    """PhysX's default friction combine rule (average), used for explicit MuJoCo pairs."""
-    return 0.5 * (mu_a + mu_b)
-
-
-def add_pairs(spec: mujoco.MjSpec, pairs: list[tuple[str, str, float]]) -> None:
-    """Make ``pairs`` (geom1, geom2, friction) the only collisions of ``spec`` (condim 3)."""
-    for g in spec.geoms:
-        g.contype, g.conaffinity = 0, 0
-    for g1, g2, mu in pairs:
-        spec.add_pair(
-            name=f"{g1}-{g2}",
-            geomname1=g1,
-            geomname2=g2,
-            condim=3,
-            friction=(mu, mu, 0.005, 0.0001, 0.0001),
-        )
+__all__ = ["PandaTask"]
 
 
 class PandaTask(MjxTask):
-    """Base of the Panda table tasks; subclasses implement ``_build_mj_model``, ``_sample``,
-    ``terms``, ``_extra_obs`` and ``progress`` and set ``reward_terms`` and ``max_dense``."""
+    """Base of the Panda tasks; subclasses implement ``_build_mj_model``, ``_sample``,
+    ``terms``, ``_extra_obs`` and ``progress`` and set ``reward_terms`` and ``max_dense``
+    (and ``stiff_grip`` for a model with capsule pads and stiff contacts)."""
 
     reward_terms: tuple[str, ...] = ()
     max_dense: float = 1.0
+    stiff_grip: bool = False
 
     def __init__(self, config):
         super().__init__(config)
-        self.idx = panda.PandaIndices.from_model(self._mj_model)
+        m = self._mj_model
+        self.idx = panda.PandaIndices.from_model(m)
         self._robot_qpos = tuple(self.idx.qpos)
         self._robot_dof = tuple(self.idx.dof)
+        self.pads = tuple(m.geom(n).id for n in panda_model.contact_pads(self.stiff_grip))
 
     @property
     def action_size(self) -> int:
@@ -68,7 +62,7 @@ class PandaTask(MjxTask):
 
     # -- subclass hooks ---------------------------------------------------------------------
     def _sample(self, rng: jax.Array) -> mjx.Data:
-        """Initial data (positions set; ``_initial_data`` finishes it)."""
+        """Initial data of one episode (build it with ``_initial_data``)."""
         raise NotImplementedError
 
     def terms(self, data: mjx.Data) -> dict[str, jax.Array]:
@@ -76,8 +70,23 @@ class PandaTask(MjxTask):
         raise NotImplementedError
 
     def _extra_obs(self, data: mjx.Data) -> jax.Array:
-        """The task's ``extra`` observation block (after qpos and qvel)."""
+        """The task's observation block (after qpos, qvel and tcp_pose)."""
         raise NotImplementedError
+
+    # -- model building ---------------------------------------------------------------------
+    def _new_spec(self, **solver) -> mujoco.MjSpec:
+        """The Panda spec the task's model starts from (``panda_model.new_panda_spec``)."""
+        return panda_model.new_panda_spec(stiff_grip=self.stiff_grip, **solver)
+
+    def _set_contacts(self, spec: mujoco.MjSpec, pairs: list[tuple[str, str, float]]) -> None:
+        """Make ``pairs`` the only collisions (stiff contacts in a stiff-grip model)."""
+        stiffness = panda_model.STIFF_CONTACT if self.stiff_grip else {}
+        scene.add_pairs(spec, pairs, **stiffness)
+
+    @property
+    def pad_names(self) -> tuple[str, str]:
+        """Geom names of the (left, right) finger contact pads, for the task's pairs."""
+        return panda_model.contact_pads(self.stiff_grip)
 
     # -- shared -----------------------------------------------------------------------------
     def robot_qpos(self, data: mjx.Data) -> jax.Array:
@@ -88,49 +97,71 @@ class PandaTask(MjxTask):
         """World position of the TCP site."""
         return data.site_xpos[self.idx.tcp_site]
 
-    def _initial_data(self, qpos: jax.Array, **fields) -> mjx.Data:
-        """A rest data at ``qpos`` (zero velocity, drives holding the pose), kinematics done."""
+    def is_grasping(self, data: mjx.Data, obj: int, max_angle_deg: float = 85.0) -> jax.Array:
+        """ManiSkill's ``is_grasping(obj, max_angle)`` on the contact pads (``grasp``)."""
+        return grasp.is_grasping(
+            self._mjx_model, data, self.idx, obj, pads=self.pads, max_angle_deg=max_angle_deg
+        )
+
+    def _initial_data(self, qpos: jax.Array, mocap_pos=None, mocap_quat=None) -> mjx.Data:
+        """A rest data at ``qpos`` (zero velocity, drives holding the pose), kinematics done.
+
+        ``mocap_pos``/``mocap_quat`` map a mocap id to its pose; the others keep the model's.
+        """
         robot_q = qpos[jnp.asarray(self._robot_qpos)]
         ctrl = jnp.concatenate([robot_q[:7], jnp.full((2,), panda.GRIPPER_HIGH)])
         data = mjx.make_data(self._mjx_model)
-        data = data.replace(qpos=qpos, ctrl=ctrl, **fields)
+        pos, quat = data.mocap_pos, data.mocap_quat
+        for i, p in (mocap_pos or {}).items():
+            pos = pos.at[i].set(p)
+        for i, q in (mocap_quat or {}).items():
+            quat = quat.at[i].set(q)
+        data = data.replace(qpos=qpos, ctrl=ctrl, mocap_pos=pos, mocap_quat=quat)
         return mjx.forward(self._mjx_model, data)
 
     def observe(self, data: mjx.Data) -> jax.Array:
-        """ManiSkill's flat state observation: qpos 9, qvel 9, then the task's extra block."""
+        """ManiSkill's flat state observation: qpos 9, qvel 9, tcp_pose 7, the task's block."""
         return jnp.concatenate(
             [
                 self.robot_qpos(data),
                 data.qvel[jnp.asarray(self._robot_dof)],
+                panda.tcp_pose(data, self.idx),
                 self._extra_obs(data),
             ]
         ).astype(jnp.float32)
 
-    def _state(self, data, metrics, info, bad_action) -> State:
+    def _state(self, data: mjx.Data, prev: State | None = None, bad_action=False) -> State:
+        """The state of ``data``: after ``prev`` (a step), or a reset one when ``prev`` is None."""
         t = self.terms(data)
         success = t["success"].astype(jnp.float32)
-        fail = t["fail"].astype(jnp.float32)
-        metrics = dict(metrics)
-        metrics.update({f"reward/{k}": jnp.asarray(t[k], jnp.float32) for k in self.reward_terms})
+        fail = jnp.asarray(t["fail"], jnp.float32)
+        metrics = {} if prev is None else dict(prev.metrics)
+        # NaN-free metrics: nan_guard fixes reward and obs, but metrics feed episode sums.
+        metrics.update(
+            {f"reward/{k}": jnp.nan_to_num(t[k]).astype(jnp.float32) for k in self.reward_terms}
+        )
         metrics.update(
             success=success,
             fail=fail,
-            dense=jnp.asarray(t["dense"], jnp.float32),
+            dense=jnp.nan_to_num(t["dense"]).astype(jnp.float32),
             bad_action=jnp.asarray(bad_action, jnp.float32),
         )
-        metrics.setdefault("nan", jnp.float32(0.0))
-        reward = jnp.asarray(t["dense"] / self.max_dense, jnp.float32)
-        done = episode_done(self._config, success, fail)
-        state = State(data, self.observe(data), reward, done, metrics, info)
-        return nan_guard(state)
+        if prev is None:
+            metrics["nan"] = jnp.float32(0.0)
+            reward = done = jnp.float32(0.0)
+            info = {}
+        else:
+            reward = jnp.asarray(t["dense"] / self.max_dense, jnp.float32)
+            done = episode_done(self._config, success, fail)
+            info = prev.info
+        return nan_guard(State(data, self.observe(data), reward, done, metrics, info))
 
     def reset(self, rng: jax.Array) -> State:
         """Sample ManiSkill's initial distribution and return the first state."""
         rng = jnp.asarray(rng)
         if rng.shape != (2,):
             raise ValueError(f"reset expects one PRNG key of shape (2,), got {rng.shape}")
-        data = self._sample(rng)
-        return self._state(data, {"nan": jnp.float32(0.0)}, {}, False)
+        return self._state(self._sample(rng))
 
     def step(self, state: State, action: jax.Array) -> State:
         """One 0.05 s pd_joint_delta_pos control step (NaN actions are zeroed and flagged)."""
@@ -138,7 +169,7 @@ class PandaTask(MjxTask):
         data = state.pipeline_state
         ctrl = panda.joint_delta_ctrl(self.robot_qpos(data), action)
         data = self.physics_step(data, ctrl)
-        return self._state(data, state.metrics, state.info, bad)
+        return self._state(data, state, bad)
 
     def evaluate(self, qpos: jax.Array, qvel: jax.Array | None = None, **fields) -> dict:
         """Task terms of a hand-placed state (runs ``mjx.forward``; for tests and tools)."""
@@ -148,35 +179,3 @@ class PandaTask(MjxTask):
             data = data.replace(qvel=jnp.asarray(qvel, jnp.float32))
         data = mjx.forward(self._mjx_model, data)
         return self.terms(data)
-
-
-def observed_state(task, data: mjx.Data, reward_terms, max_dense: float, prev: State | None = None,
-                   bad_action=False) -> State:
-    """State of a Panda task whose ``task._observe(data)`` returns ``(obs, terms)``.
-
-    ``prev`` is None at reset (zero reward, not done) and the previous state in ``step``
-    (reward = dense / max_dense, ``done`` per ``episode_done``; metrics and info carried over).
-    """
-    obs, terms = task._observe(data)
-    dense = terms["dense"]
-    metrics = {} if prev is None else dict(prev.metrics)
-    metrics.update({f"reward/{k}": jnp.nan_to_num(terms[k]) for k in reward_terms})
-    metrics.update(success=terms["success"].astype(jnp.float32), fail=jnp.float32(0.0),
-                   dense=jnp.nan_to_num(dense), bad_action=jnp.asarray(bad_action, jnp.float32))
-    info = {} if prev is None else dict(prev.info)
-    info.update(dense=dense, normalized=dense / max_dense)
-    if prev is None:
-        metrics["nan"] = jnp.float32(0.0)
-        return nan_guard(State(data, obs, jnp.float32(0.0), jnp.float32(0.0), metrics, info))
-    return nan_guard(prev.replace(pipeline_state=data, obs=obs, reward=dense / max_dense,
-                                  done=episode_done(task.config, metrics["success"], 0.0),
-                                  metrics=metrics, info=info))
-
-
-def delta_pos_step(task, state: State, action: jax.Array, reward_terms, max_dense: float) -> State:
-    """One pd_joint_delta_pos control step of 0.05 s for a task built on ``observed_state``."""
-    action, bad = panda.sanitize_action(action, task.action_size)
-    data = state.pipeline_state
-    ctrl = panda.joint_delta_ctrl(data.qpos[jnp.asarray(task.idx.qpos)], action)
-    data = task.physics_step(data, ctrl)
-    return observed_state(task, data, reward_terms, max_dense, state, bad)

@@ -1,10 +1,10 @@
 """PegInsertionSide-v1 in MJX: pick up a square peg and push it sideways into a box's hole.
 
-Scene (ManiSkill ``peg_insertion_side.py``, maniskill_tasks.md section 4): ManiSkill's table
-scene, the ``panda_wristcam`` rest pose (joint 7 = -pi/4, arm noise N(0, 0.02)), a dynamic box
-peg of half-sizes (L, r, r) with a red head (+x half) and a white tail, and a kinematic yellow
-box of half-size L built from four walls around a square through-hole of half-width
-r + clearance, whose axis is the box's local +x and whose centre sits at (c_y, c_z).
+Scene (ManiSkill's ``peg_insertion_side.py``): ManiSkill's table scene, the ``panda_wristcam`` rest
+pose (joint 7 = -pi/4, arm noise N(0, 0.02)), a dynamic box peg of half-sizes (L, r, r) with a red
+head (+x half) and a white tail, and a kinematic yellow box of half-size L built from four walls
+around a square through-hole of half-width r + clearance, whose axis is the box's local +x and
+whose centre sits at (c_y, c_z).
 
 Per reset: peg xy ~ U([-0.1, 0.1] x [-0.3, 0]), z = r, yaw ~ U[pi/2 - pi/3, pi/2 + pi/3];
 box (a mocap body) xy ~ U([-0.05, 0.05] x [0.2, 0.4]), z = L, yaw ~ U[pi/2 - pi/8, pi/2 + pi/8].
@@ -20,18 +20,19 @@ Deviations from ManiSkill (documented for the README):
   MJX compiles one model, so L, r and c are config fields (defaults: the middle of the ranges,
   a centred hole); ``sample_geometry(seed)`` draws ManiSkill's distribution as overrides for
   ``make("peg_insertion", **overrides)``. Peg and box poses are still sampled every reset.
-* **Grasp test.** ``is_grasping(peg, max_angle=20)`` is computed from MJX contacts: each
-  finger pad's summed pyramidal normal force on the peg >= 0.5 N with the contact normal
-  within 20 degrees of the finger's closing axis.
+* **Grasp test.** ManiSkill's ``is_grasping(peg, max_angle=20)`` (``PandaTask.is_grasping``)
+  on the capsule pads: each pad's MJX contact force from the peg >= 0.5 N, within 20 degrees of
+  that finger's opening direction.
 * **Contacts** are explicit pairs only: pads-peg, peg-4 walls, peg-table, pads-table (the pads
-  are capsules inside the fingers' rubber-tip boxes, see ``add_capsule_pads``); the hand
+  are capsules inside the fingers' rubber-tip boxes, ``panda_model.add_capsule_pads``); the hand
   and arm pass through the peg and box (ManiSkill's arm meshes rarely touch them). Pair
   friction is the average of both materials (PhysX's combine rule): pads-peg 1.15, peg-box and
   peg-table 0.3.
 * **Physics step** 0.005 s (10 substeps per 0.05 s control step, implicitfast, 8 Newton
   iterations) instead of PhysX's 0.01 s; the peg is a box-box contact with 3 mm clearance.
   Pair contacts use solref 0.01 / solimp 0.99-0.995 and every Panda joint gets armature 0.5
-  (``stiffen_panda``): with MuJoCo's defaults the fingers' PD push sank through the peg.
+  (the stiff-grip Panda of ``panda_model``): with MuJoCo's defaults the fingers' PD push sank
+  through the peg.
 
 ``progress`` = 0.5 approach + 0.5 depth: approach = 1 - |head - hole entrance| / 0.5 m
 (clipped, 1 once inside), depth = how far the head is between the entrance (0) and the success
@@ -51,24 +52,17 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.tasks import panda, panda_model, scene
-from rzjax.tasks.base import MjxTask, TaskConfig
-from rzjax.tasks.panda_task import delta_pos_step, observed_state
+from rzjax.tasks import panda, scene
+from rzjax.tasks.base import TaskConfig
+from rzjax.tasks.panda_task import PandaTask
+from rzjax.tasks.pose import yaw_quat
+from rzjax.tasks.scene import pair_friction
 
 HEAD_RGBA = (0.843, 0.173, 0.094, 1.0)  # #EC7357 linearised as ManiSkill's hex2rgba does.
 TAIL_RGBA = (0.851, 0.924, 0.949, 1.0)  # #EDF6F9
 BOX_RGBA = (1.0, 0.652, 0.255, 1.0)  # #FFD289
 DENSITY = 1000.0
-PAD_PEG_FRICTION = 0.5 * (panda.FINGER_FRICTION + scene.DEFAULT_FRICTION)
-REWARD_TERMS = ("reach", "grasp", "pre_insert", "insert")
-# Stiff contacts for the pads (Menagerie's MJX Panda pad values): with the default (0.02, 1)
-# the fingers' 30-100 N PD push sinks through a 2 cm peg.
-PAIR_SOLREF = (0.01, 1.0)
-PAIR_SOLIMP = (0.99, 0.995, 0.001, 0.5, 2.0)
-# Joint armature >= sim_dt * kv (0.5): under implicitfast the PD damping kv=100 acts on an
-# effective inertia M + dt kv, so without armature a light finger or wrist gets constraint
-# forces sized for its tiny M and presses through contacts and its own joint limits.
-PANDA_ARMATURE = 0.5
+PAD_PEG_FRICTION = pair_friction(panda.FINGER_FRICTION, scene.DEFAULT_FRICTION)
 APPROACH_SCALE = 0.5  # metres of head-to-entrance distance that count as zero approach
 
 __all__ = ["PegInsertion", "PegInsertionConfig", "box_walls", "peg_terms", "sample_geometry"]
@@ -157,50 +151,30 @@ def peg_terms(tcp_pos, peg_pos, peg_quat, box_pos, box_quat, grasped, length, ho
     return {**terms, "success": success, "head_in_hole": h, "dense": dense}
 
 
-def finger_forces(data: mjx.Data, pad: int, obj: int):
-    """Summed normal force (N) and force-weighted normal of the contacts of ``pad`` and ``obj``."""
-    con = data._impl.contact
-    mask = ((con.geom1 == pad) & (con.geom2 == obj)) | ((con.geom1 == obj) & (con.geom2 == pad))
-    rows = con.efc_address[:, None] + jnp.arange(4)[None, :]  # pyramidal condim-3 edges
-    force = jnp.sum(data._impl.efc_force[rows], axis=1) * mask * (con.dist < 0.0)
-    normal = jnp.sum(force[:, None] * con.frame[:, 0, :], axis=0)
-    return jnp.sum(force), normal
-
-
-def is_grasping(data: mjx.Data, idx: panda.PandaIndices, pads, obj: int, max_angle_deg: float):
-    """Both pads press ``obj`` with >= 0.5 N along (within ``max_angle``) the closing axis."""
-    closing = data.xmat[idx.hand_body][:, 1]  # hand +y: the fingers' opening axis
-    cos_max = math.cos(math.radians(max_angle_deg))
-    ok = []
-    for pad in pads:
-        f, n = finger_forces(data, pad, obj)
-        cos = jnp.abs(n @ closing) / (jnp.linalg.norm(n) + 1e-9)
-        ok.append((f >= 0.5) & (cos >= cos_max))
-    return ok[0] & ok[1]
-
-
-class PegInsertion(MjxTask):
+class PegInsertion(PandaTask):
     """PegInsertionSide-v1: insert the peg's head into the side hole of the box (100 steps)."""
 
     name = "peg_insertion"
     goal = "The peg is fully inserted into the hole"
     camera = "render_camera"
     config_class = PegInsertionConfig
+    reward_terms = ("reach", "grasp", "pre_insert", "insert")
+    max_dense = 10.0
+    stiff_grip = True
 
     def __init__(self, config: PegInsertionConfig = PegInsertionConfig()):
         super().__init__(config)
         m = self._mj_model
-        self.idx = panda.PandaIndices.from_model(m)
         self.peg_geom = m.geom("peg").id
-        self.pads = (m.geom("left_cpad").id, m.geom("right_cpad").id)
         self.peg_qpos = int(m.jnt_qposadr[m.joint("peg_joint").id])
         self.peg_dof = int(m.jnt_dofadr[m.joint("peg_joint").id])
         self.box_mocap = int(m.body_mocapid[m.body("box").id])
+        self.hole_site = m.site("hole").id
 
     # -- model -----------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: PegInsertionConfig = self._config
-        spec = panda_model.new_panda_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = self._new_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
         scene.add_table_scene(spec)
         length, r = c.peg_half_length, c.peg_half_width
         peg = spec.worldbody.add_body(name="peg", pos=(0.0, -0.15, r))
@@ -225,27 +199,15 @@ class PegInsertion(MjxTask):
         scene.add_camera(spec, "render_camera", (0.5, -0.5, 0.8), (0.05, -0.1, 0.4), 1.0)
         scene.add_camera(spec, "base_camera", (0.0, -0.3, 0.2), (0.0, 0.0, 0.1), math.pi / 2)
 
-        # Explicit pairs only: every other geom collides with nothing.
-        pads = add_capsule_pads(spec)
-        for g in spec.geoms:
-            g.contype, g.conaffinity = 0, 0
+        pads = self.pad_names
         pairs = [(p, "peg", PAD_PEG_FRICTION) for p in pads]
         pairs += [("peg", f"box_wall{k}", scene.DEFAULT_FRICTION) for k in range(4)]
         pairs += [("peg", "table_top", scene.DEFAULT_FRICTION)]
         pairs += [(p, "table_top", PAD_PEG_FRICTION) for p in pads]
-        for g1, g2, mu in pairs:
-            spec.add_pair(name=f"{g1}-{g2}", geomname1=g1, geomname2=g2, condim=3,
-                          friction=(mu, mu, 0.005, 0.0001, 0.0001), solref=PAIR_SOLREF,
-                          solimp=PAIR_SOLIMP)
-        stiffen_panda(spec)
+        self._set_contacts(spec, pairs)
         return spec.compile()
 
-    # -- Env API -----------------------------------------------------------------------------
-    @property
-    def action_size(self) -> int:
-        """pd_joint_delta_pos: 7 arm deltas + 1 gripper."""
-        return panda.ACTION_SIZE
-
+    # -- reset -------------------------------------------------------------------------------
     def sample_init(self, rng: jax.Array) -> dict:
         """ManiSkill's initial distribution: robot qpos (9), peg pose (7), box pos and quat."""
         c: PegInsertionConfig = self._config
@@ -262,33 +224,20 @@ class PegInsertion(MjxTask):
         return {
             "robot_q": robot_q,
             "peg_pose": jnp.concatenate([peg_xy, jnp.array([c.peg_half_width]),
-                                         _yaw_quat(peg_yaw)]),
+                                         yaw_quat(peg_yaw)]),
             "box_pos": jnp.concatenate([box_xy, jnp.array([c.peg_half_length])]),
-            "box_quat": _yaw_quat(box_yaw),
+            "box_quat": yaw_quat(box_yaw),
             "peg_yaw": peg_yaw,
             "box_yaw": box_yaw,
         }
 
-    def reset(self, rng: jax.Array) -> State:
-        """Sample robot, peg and box poses (ManiSkill's distributions) and return the state."""
+    def _sample(self, rng: jax.Array) -> mjx.Data:
         init = self.sample_init(rng)
-        robot_q = init["robot_q"]
         qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
-        qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(robot_q)
+        qpos = qpos.at[jnp.asarray(self.idx.qpos)].set(init["robot_q"])
         qpos = qpos.at[self.peg_qpos:self.peg_qpos + 7].set(init["peg_pose"])
-        data = mjx.make_data(self._mjx_model)
-        data = data.replace(
-            qpos=qpos,
-            ctrl=jnp.concatenate([robot_q[:7], jnp.full(2, panda.GRIPPER_HIGH)]),
-            mocap_pos=data.mocap_pos.at[self.box_mocap].set(init["box_pos"]),
-            mocap_quat=data.mocap_quat.at[self.box_mocap].set(init["box_quat"]),
-        )
-        data = mjx.forward(self._mjx_model, data)
-        return observed_state(self, data, REWARD_TERMS, 10.0)
-
-    def step(self, state: State, action: jax.Array) -> State:
-        """Apply one pd_joint_delta_pos action for 0.05 s; reward = normalized dense."""
-        return delta_pos_step(self, state, action, REWARD_TERMS, 10.0)
+        return self._initial_data(qpos, mocap_pos={self.box_mocap: init["box_pos"]},
+                                  mocap_quat={self.box_mocap: init["box_quat"]})
 
     def make_oracle(self):
         """The scripted solver (``rzjax.tasks.peg_oracle``)."""
@@ -312,26 +261,21 @@ class PegInsertion(MjxTask):
         """Reward terms, success and head position in the hole frame for ``data``."""
         c: PegInsertionConfig = self._config
         p = self.poses(data)
-        grasped = is_grasping(data, self.idx, self.pads, self.peg_geom, 20.0)
-        return peg_terms(p["tcp_pos"], p["peg_pos"], p["peg_quat"], p["box_pos"], p["box_quat"],
-                         grasped, c.peg_half_length, jnp.asarray(c.hole_offset),
-                         c.peg_half_width + c.clearance)
+        grasped = self.is_grasping(data, self.peg_geom, max_angle_deg=20.0)
+        terms = peg_terms(p["tcp_pos"], p["peg_pos"], p["peg_quat"], p["box_pos"],
+                          p["box_quat"], grasped, c.peg_half_length, jnp.asarray(c.hole_offset),
+                          c.peg_half_width + c.clearance)
+        return {**terms, "fail": jnp.asarray(False)}
 
-    def _observe(self, data: mjx.Data):
+    def _extra_obs(self, data: mjx.Data) -> jax.Array:
         c: PegInsertionConfig = self._config
         p = self.poses(data)
-        terms = self.terms(data)
-        hole_pos = data.site_xpos[self._mj_model.site("hole").id]
-        obs = jnp.concatenate([
-            data.qpos[jnp.asarray(self.idx.qpos)],
-            data.qvel[jnp.asarray(self.idx.dof)],
-            panda.tcp_pose(data, self.idx),
+        return jnp.concatenate([
             p["peg_pos"], p["peg_quat"],
             jnp.array([c.peg_half_length, c.peg_half_width, c.peg_half_width]),
-            hole_pos, p["box_quat"],
+            data.site_xpos[self.hole_site], p["box_quat"],
             jnp.array([c.peg_half_width + c.clearance]),
-        ]).astype(jnp.float32)
-        return obs, terms
+        ])
 
     def progress(self, state: State) -> jax.Array:
         """0.5 approach (head to hole entrance) + 0.5 insertion depth, in [0, 1]."""
@@ -344,34 +288,3 @@ class PegInsertion(MjxTask):
         approach = jnp.clip(1.0 - to_entrance / APPROACH_SCALE, 0.0, 1.0)
         approach = jnp.where(depth > 0, 1.0, approach)
         return (0.5 * approach + 0.5 * depth).astype(jnp.float32)
-
-
-def stiffen_panda(spec: mujoco.MjSpec, armature: float = PANDA_ARMATURE) -> None:
-    """Give every Panda joint ``armature`` so contacts hold against its implicit PD damping."""
-    for name in panda.JOINTS:
-        spec.joint(name).armature = armature
-
-
-def add_capsule_pads(spec: mujoco.MjSpec) -> tuple[str, str]:
-    """Add a capsule contact pad inside each finger's rubber tip; returns their geom names.
-
-    The capsule runs along the finger's x (across the tip), its inner surface flush with the
-    box pad's. Capsule-box contacts are analytic in MJX; the box-box pad contact let a
-    squeezed peg be ejected there.
-    """
-    names = []
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        pad = spec.geom(f"{side}_pad")
-        y, z = sign * 0.0076, float(pad.pos[2])
-        spec.body(f"panda_{side}finger").add_geom(
-            name=f"{side}_cpad", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=(0.0076, 0.0, 0.0),
-            fromto=(-0.008, y, z, 0.008, y, z), group=3, rgba=(0, 0, 0, 0), density=0.0,
-            friction=(panda.FINGER_FRICTION, 0.005, 0.0001), **scene.VISUAL_BITS,
-        )
-        names.append(f"{side}_cpad")
-    return names[0], names[1]
-
-
-def _yaw_quat(yaw: jax.Array) -> jax.Array:
-    half = 0.5 * yaw
-    return jnp.stack([jnp.cos(half), 0.0 * half, 0.0 * half, jnp.sin(half)])

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 from brax import math as bm
 
 from rzjax.tasks.base import Oracle
-from rzjax.tasks.oracle_utils import mat_to_rotvec, pose_step_action
+from rzjax.tasks.panda_oracle import cartesian_action
+from rzjax.tasks.pose import mat_to_rotvec
 
 GRASP_OFFSET = 0.01  # grasp this far from the peg centre toward the tail
 PRE_GRASP_HEIGHT = 0.05
@@ -110,8 +111,8 @@ def oracle(task) -> Oracle:
         ramp = jnp.maximum(1.0 - 0.65 * t, GRIP_CLOSED)
         grip = jnp.where(phase > 2, GRIP_CLOSED, jnp.where(phase == 2, ramp, 1.0))
         max_dp = jnp.asarray([lim[1] for lim in PHASE_LIMITS])[phase]
-        action = pose_step_action(task.mjx_model, data, task.idx, targets_pos[phase],
-                                  targets_mat[phase], grip, max_dp=max_dp, max_dr=MAX_DR)
+        action = cartesian_action(task, data, targets_pos[phase], grip,
+                                  target_mat=targets_mat[phase], max_dp=max_dp, max_dr=MAX_DR)
         # While inserting, a large joint step means the IK is fighting the walls or nearing a
         # singularity; capping it keeps a wrench from launching the peg out of the grasp.
         cap = jnp.where(phase == 5, INSERT_MAX_ACTION, 1.0)

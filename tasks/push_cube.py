@@ -1,13 +1,14 @@
 """PushCube-v1 in MJX: push the blue cube into the red/white target region (50 steps).
 
-Scene (ManiSkill ``push_cube.py``, maniskill_tasks.md section 2): the table scene, the Panda
-at (-0.615, 0, 0) in its rest pose (joint 7 = +pi/4, arm noise N(0, 0.02)), a 4 cm blue cube
-(half-size 0.02, density 1000 -> 0.064 kg) with xy ~ U([-0.1, 0.1]^2), z = 0.02, no yaw, and a
-visual-only target of five coaxial discs (radii r, 4r/5, ... r/5, r = 0.1, red/white) at the
-cube's xy + (0.2, 0) and z = 0.001 (a mocap body, so ``AutoResetWrapper`` restores it).
+Scene (ManiSkill's ``push_cube.py``): the table scene, the Panda at (-0.615, 0, 0) in its
+rest pose (joint 7 = +pi/4, arm noise N(0, 0.02)), a 4 cm blue cube (half-size 0.02, density
+1000 -> 0.064 kg) with xy ~ U([-0.1, 0.1]^2), z = 0.02, no yaw, and a visual-only target of
+five coaxial discs (radii r, 4r/5, ... r/5, r = 0.1, red/white) at the cube's xy + (0.2, 0) and
+z = 0.001 (a mocap body, so ``AutoResetWrapper`` restores it).
 
 Success: |cube_xy - goal_xy| < 0.1 and cube_z < 0.025. No fail condition; success ends the
-episode. Dense reward (the current version, maximum 4; ``reward`` = dense / 4):
+episode only with ``terminate_on_success`` (see ``TaskConfig``). Dense reward (the current
+version, maximum 4; ``reward`` = dense / 4):
 ``(1 - tanh(5 d_reach)) + place * reached + place * z_term * reached`` with the push point
 cube + (-0.025, 0, 0), reached = d_reach < 0.01, place = 1 - tanh(5 |cube_xy - goal_xy|),
 z_term = 1 - tanh(5 |cube_z - 0.02|); 4 on success.
@@ -40,10 +41,11 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from rzjax.tasks import panda, panda_model, scene
+from rzjax.tasks import panda, scene
 from rzjax.tasks.base import Oracle, TaskConfig
-from rzjax.tasks.panda_oracle import move_action
-from rzjax.tasks.panda_task import PandaTask, add_pairs, pair_friction
+from rzjax.tasks.panda_oracle import TOP_DOWN, cartesian_action
+from rzjax.tasks.panda_task import PandaTask
+from rzjax.tasks.scene import pair_friction
 
 CUBE_RGBA = (12 / 255, 42 / 255, 160 / 255, 1.0)
 RED = (194 / 255, 19 / 255, 22 / 255, 1.0)
@@ -62,7 +64,7 @@ __all__ = ["PushCube", "PushCubeConfig"]
 
 @dataclasses.dataclass(frozen=True)
 class PushCubeConfig(TaskConfig):
-    """PushCube-v1 constants (maniskill_tasks.md section 2) and MJX solver settings."""
+    """PushCube-v1 constants (ManiSkill's ``push_cube.py``) and MJX solver settings."""
 
     episode_length: int = 50
     sim_dt: float = 0.01
@@ -100,7 +102,7 @@ class PushCube(PandaTask):
     # -- model ---------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: PushCubeConfig = self._config
-        spec = panda_model.new_panda_spec(
+        spec = self._new_spec(
             sim_dt=c.sim_dt,
             iterations=c.solver_iterations,
             ls_iterations=c.ls_iterations,
@@ -134,15 +136,16 @@ class PushCube(PandaTask):
         scene.add_camera(spec, "render_camera", (0.6, 0.7, 0.6), (0.0, 0.0, 0.35), 1.0)
         scene.add_camera(spec, "base_camera", (0.3, 0.0, 0.6), (-0.1, 0.0, 0.1), math.pi / 2)
         pad_cube = pair_friction(panda.FINGER_FRICTION, c.cube_friction)
-        add_pairs(
+        left, right = self.pad_names
+        self._set_contacts(
             spec,
             [
-                ("left_pad", "cube", pad_cube),
-                ("right_pad", "cube", pad_cube),
+                (left, "cube", pad_cube),
+                (right, "cube", pad_cube),
                 ("hand_capsule", "cube", pad_cube),
                 ("cube", "table_top", pair_friction(c.cube_friction, scene.DEFAULT_FRICTION)),
-                ("left_pad", "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
-                ("right_pad", "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
+                (left, "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
+                (right, "table_top", pair_friction(panda.FINGER_FRICTION, 0.3)),
             ],
         )
         return spec.compile()
@@ -158,8 +161,7 @@ class PushCube(PandaTask):
         cube = jnp.concatenate([xy, jnp.array([c.cube_half_size, 1.0, 0.0, 0.0, 0.0])])
         qpos = qpos.at[self.cube_qpos : self.cube_qpos + 7].set(cube)
         goal = jnp.concatenate([xy + jnp.array([0.1 + c.goal_radius, 0.0]), jnp.array([0.001])])
-        mocap = jnp.zeros((self._mj_model.nmocap, 3)).at[self.goal_mocap].set(goal)
-        return self._initial_data(qpos, mocap_pos=mocap)
+        return self._initial_data(qpos, mocap_pos={self.goal_mocap: goal})
 
     def cube_pose(self, data: mjx.Data) -> jax.Array:
         """Cube [x, y, z, qw, qx, qy, qz] (same substep as the TCP, see panda_task)."""
@@ -194,8 +196,7 @@ class PushCube(PandaTask):
         }
 
     def _extra_obs(self, data: mjx.Data) -> jax.Array:
-        tcp = panda.tcp_pose(data, self.idx)
-        return jnp.concatenate([tcp, self.goal_pos(data), self.cube_pose(data)])
+        return jnp.concatenate([self.goal_pos(data), self.cube_pose(data)])
 
     def progress(self, state) -> jax.Array:
         """1 - remaining cube-to-target distance / initial distance (0.2 m), in [0, 1]."""
@@ -232,8 +233,9 @@ class PushCube(PandaTask):
             max_dp = jnp.array([0.05, 0.05, PUSH_MAX_DP])[phase]
             # gain 1 while lowering: no overshoot next to the table and cube
             gain = jnp.array([2.0, 1.0, PUSH_GAIN])[phase]
-            action = move_action(
-                self, data, targets[phase], 0.0, PUSH_GRIPPER, max_dp=max_dp, gain=gain
+            action = cartesian_action(
+                self, data, targets[phase], PUSH_GRIPPER, yaw=0.0, max_dp=max_dp, max_dr=0.06,
+                gain=gain, **TOP_DOWN,
             )
             return action, phase
 

@@ -45,9 +45,11 @@ __all__ = [
     "STATIC_BITS",
     "VISUAL_BITS",
     "add_camera",
+    "add_pairs",
     "add_table_scene",
     "look_at_xyaxes",
     "new_spec",
+    "pair_friction",
     "set_solver",
 ]
 
@@ -67,7 +69,7 @@ def set_solver(
     ls_iterations: int = 8,
     cone: str = "pyramidal",
 ) -> None:
-    """Implicitfast, few Newton iterations, no Euler damping (brax_mjx_render.md 2.2 / 5)."""
+    """Implicitfast, few Newton iterations, no Euler damping: MJX's fast, stable settings."""
     if cone not in ("pyramidal", "elliptic"):
         raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {cone!r}")
     spec.option.timestep = sim_dt
@@ -80,6 +82,36 @@ def set_solver(
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     spec.option.gravity = (0.0, 0.0, -9.81)
     spec.compiler.degree = False
+
+
+def pair_friction(mu_a: float, mu_b: float) -> float:
+    """PhysX's default friction combine rule (average), used for explicit MuJoCo pairs."""
+    return 0.5 * (mu_a + mu_b)
+
+
+def add_pairs(
+    spec: mujoco.MjSpec,
+    pairs: list[tuple[str, str, float]],
+    *,
+    solref: tuple[float, ...] | None = None,
+    solimp: tuple[float, ...] | None = None,
+) -> None:
+    """Make ``pairs`` (geom1, geom2, friction) the only collisions of ``spec`` (condim 3).
+
+    ``solref``/``solimp`` (MuJoCo's defaults when None) apply to every pair.
+    """
+    for g in spec.geoms:
+        g.contype, g.conaffinity = 0, 0
+    stiffness = {k: v for k, v in (("solref", solref), ("solimp", solimp)) if v is not None}
+    for g1, g2, mu in pairs:
+        spec.add_pair(
+            name=f"{g1}-{g2}",
+            geomname1=g1,
+            geomname2=g2,
+            condim=3,
+            friction=(mu, mu, 0.005, 0.0001, 0.0001),
+            **stiffness,
+        )
 
 
 def add_table_scene(spec: mujoco.MjSpec, *, table: bool = True) -> None:

@@ -1,15 +1,16 @@
 """StackCube-v1 in MJX: pick the red cube and place it on the green cube (50 steps).
 
-Scene (ManiSkill ``stack_cube.py``, maniskill_tasks.md section 3): the table scene, the
-``panda_wristcam`` rest pose (joint 7 = -pi/4, arm noise N(0, 0.02)), two dynamic 4 cm cubes,
-red cubeA (to pick) and green cubeB (the base). Per reset a shared offset o ~ U([-0.1, 0.1]^2)
-is added to A and B, each drawn from x in [-0.1, 0.1], y in [-0.2, 0.2]; B is rejection-sampled
-(100 candidates) so the centres are > 0.05857 m apart (B falls back to o when every candidate
-fails, as ManiSkill); z = 0.02 and independent yaws ~ U[0, 2 pi).
+Scene (ManiSkill's ``stack_cube.py``): the table scene, the ``panda_wristcam`` rest pose
+(joint 7 = -pi/4, arm noise N(0, 0.02)), two dynamic 4 cm cubes, red cubeA (to pick) and green
+cubeB (the base). Per reset a shared offset o ~ U([-0.1, 0.1]^2) is added to A and B, each drawn
+from x in [-0.1, 0.1], y in [-0.2, 0.2]; B is rejection-sampled (100 candidates) so the centres
+are > 0.05857 m apart (B falls back to o when every candidate fails, as ManiSkill); z = 0.02 and
+independent yaws ~ U[0, 2 pi).
 
 Success = A on B (|dxy| <= 0.03328, |dz - 0.04| <= 0.005) and A static (|v| <= 0.01 m/s,
-|w| <= 0.5 rad/s) and A not grasped (``grasp.is_grasping``: both pads pushed by A with
->= 0.5 N within 85 degrees of their opening directions). No fail condition.
+|w| <= 0.5 rad/s) and A not grasped (``PandaTask.is_grasping``: both pads pushed by A with
+>= 0.5 N within 85 degrees of their opening directions). No fail condition; success ends the
+episode only with ``terminate_on_success``.
 Dense reward (maximum 8, ``reward`` = dense / 8), cases in order, later ones overwrite:
 reach 2 (1 - tanh(5 |tcp - A|)); grasped: 4 + (1 - tanh(5 |A - (B + (0, 0, 0.04))|));
 on B: 6 + (ungrasp + static) / 2 with ungrasp = (q_f1 + q_f2) / 0.08 if grasped else 1 and
@@ -41,9 +42,11 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
-from rzjax.tasks import grasp, panda, panda_model, scene
+from rzjax.tasks import panda, scene
 from rzjax.tasks.base import Oracle, TaskConfig
-from rzjax.tasks.panda_task import PandaTask, add_pairs, pair_friction
+from rzjax.tasks.panda_task import PandaTask
+from rzjax.tasks.pose import yaw_quat
+from rzjax.tasks.scene import pair_friction
 
 RED = (1.0, 0.0, 0.0, 1.0)
 GREEN = (0.0, 1.0, 0.0, 1.0)
@@ -56,7 +59,7 @@ __all__ = ["StackCube", "StackCubeConfig"]
 
 @dataclasses.dataclass(frozen=True)
 class StackCubeConfig(TaskConfig):
-    """StackCube-v1 constants (maniskill_tasks.md section 3) and MJX solver settings."""
+    """StackCube-v1 constants (ManiSkill's ``stack_cube.py``) and MJX solver settings."""
 
     episode_length: int = 50
     sim_dt: float = 0.01
@@ -72,10 +75,6 @@ class StackCubeConfig(TaskConfig):
     def __post_init__(self):
         if self.sim_dt <= 0 or self.n_substeps < 1:
             raise ValueError(f"sim_dt must be in (0, ctrl_dt={self.ctrl_dt}], got {self.sim_dt}")
-
-
-def _yaw_quat(yaw: jax.Array) -> jax.Array:
-    return jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)])
 
 
 class StackCube(PandaTask):
@@ -100,7 +99,7 @@ class StackCube(PandaTask):
     # -- model ---------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: StackCubeConfig = self._config
-        spec = panda_model.new_panda_spec(
+        spec = self._new_spec(
             sim_dt=c.sim_dt,
             iterations=c.solver_iterations,
             ls_iterations=c.ls_iterations,
@@ -126,11 +125,11 @@ class StackCube(PandaTask):
         cube_table = pair_friction(c.cube_friction, scene.DEFAULT_FRICTION)
         pairs = [("cubeA", "cubeB", c.cube_friction)]
         for cube in ("cubeA", "cubeB"):
-            pairs += [(g, cube, pad_cube) for g in ("left_pad", "right_pad", "hand_capsule")]
+            pairs += [(g, cube, pad_cube) for g in (*self.pad_names, "hand_capsule")]
             pairs.append((cube, "table_top", cube_table))
         pad_table = pair_friction(panda.FINGER_FRICTION, scene.DEFAULT_FRICTION)
-        pairs += [(p, "table_top", pad_table) for p in ("left_pad", "right_pad")]
-        add_pairs(spec, pairs)
+        pairs += [(p, "table_top", pad_table) for p in self.pad_names]
+        self._set_contacts(spec, pairs)
         return spec.compile()
 
     # -- reset / terms -----------------------------------------------------------------------
@@ -149,7 +148,7 @@ class StackCube(PandaTask):
         qpos = jnp.asarray(self._mj_model.qpos0, jnp.float32)
         qpos = qpos.at[jnp.asarray(self._robot_qpos)].set(robot_q)
         for adr, xy, yaw in ((self.qpos_a, a_xy, yaws[0]), (self.qpos_b, b_xy, yaws[1])):
-            pose = jnp.concatenate([xy + offset, jnp.array([c.cube_half_size]), _yaw_quat(yaw)])
+            pose = jnp.concatenate([xy + offset, jnp.array([c.cube_half_size]), yaw_quat(yaw)])
             qpos = qpos.at[adr : adr + 7].set(pose)
         return self._initial_data(qpos)
 
@@ -167,7 +166,7 @@ class StackCube(PandaTask):
         tcp = self.tcp_pos(data)
         vel = data.qvel[self.dof_a : self.dof_a + 6]
         lin, ang = jnp.linalg.norm(vel[:3]), jnp.linalg.norm(vel[3:])
-        grasped = grasp.is_grasping(self._mjx_model, data, self.idx, self.geom_a)
+        grasped = self.is_grasping(data, self.geom_a)
         off = pa - pb
         on_b = (jnp.linalg.norm(off[:2]) <= math.sqrt(2) * h + 0.005) & (
             jnp.abs(off[2] - 2 * h) <= 0.005
@@ -199,9 +198,9 @@ class StackCube(PandaTask):
         }
 
     def _extra_obs(self, data: mjx.Data) -> jax.Array:
-        tcp = panda.tcp_pose(data, self.idx)
+        tcp = self.tcp_pos(data)
         pa, pb = self.cube_poses(data)
-        return jnp.concatenate([tcp, pa, pb, pa[:3] - tcp[:3], pb[:3] - tcp[:3], pb[:3] - pa[:3]])
+        return jnp.concatenate([pa, pb, pa[:3] - tcp, pb[:3] - tcp, pb[:3] - pa[:3]])
 
     def progress(self, state) -> jax.Array:
         """Stage (reach / carry / settle / done) plus a distance fraction, in [0, 1]."""

@@ -11,7 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from rzjax.tasks.base import Oracle
-from rzjax.tasks.panda_oracle import move_action, tcp_yaw, wrap_yaw_quarter
+from rzjax.tasks.panda_oracle import TOP_DOWN, cartesian_action, tcp_yaw
+from rzjax.tasks.pose import wrap_yaw_quarter
 
 OPEN = 1.0
 CLOSE = -0.5  # finger target 0.0025 m: ~12 N squeeze, less stored contact energy at release
@@ -76,15 +77,16 @@ def stack_oracle(task) -> Oracle:
         done = done & (phase < 7)
         phase = phase + done.astype(jnp.int32)
         count = jnp.where(done, 0, count + 1)
-        action = move_action(
+        action = cartesian_action(
             task,
             data,
             targets[phase],
-            yaw,
             grip[phase],
+            yaw=yaw,
             max_dp=speed[phase],
-            max_dyaw=0.15,
+            max_dr=0.15,
             gain=gain[phase],
+            **TOP_DOWN,
         )
         return action, (phase, count, yaw)
 

@@ -1,4 +1,4 @@
-"""Pose maths and a rate-limited Cartesian step shared by the scripted Panda oracles (pure JAX)."""
+"""Rotation and pose maths shared by the Panda tasks and their scripted oracles (pure JAX)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,11 @@ from rzjax.tasks import panda
 
 __all__ = [
     "clip_norm",
+    "down_mat",
     "mat_to_rotvec",
-    "pose_step_action",
     "rotvec_to_mat",
+    "wrap_angle",
+    "wrap_yaw_quarter",
     "yaw_quat",
 ]
 
@@ -23,7 +25,7 @@ def yaw_quat(yaw: jax.Array) -> jax.Array:
     return jnp.stack([jnp.cos(half), 0.0 * half, 0.0 * half, jnp.sin(half)])
 
 
-def clip_norm(v: jax.Array, max_norm: float) -> jax.Array:
+def clip_norm(v: jax.Array, max_norm: jax.Array | float) -> jax.Array:
     """``v`` scaled down so its Euclidean norm is at most ``max_norm``."""
     n = jnp.sqrt(jnp.sum(v * v) + 1e-12)
     return v * jnp.minimum(1.0, max_norm / n)
@@ -46,25 +48,22 @@ def rotvec_to_mat(w: jax.Array) -> jax.Array:
     return bm.quat_to_3x3(q)
 
 
-def pose_step_action(
-    mjx_model,
-    data,
-    idx: panda.PandaIndices,
-    target_pos: jax.Array,
-    target_mat: jax.Array,
-    gripper: jax.Array,
-    *,
-    max_dp: float = 0.05,
-    max_dr: float = 0.25,
-) -> jax.Array:
-    """An 8-D action moving the TCP toward a pose, at most ``max_dp`` m / ``max_dr`` rad a step.
+def down_mat(yaw: jax.Array | float = 0.0) -> jax.Array:
+    """TCP frame pointing down (z = -world z), its x axis at ``yaw`` about world z.
 
-    Clamping the Cartesian error before the damped-least-squares step keeps the path close to
-    a straight line and a single-axis rotation (per-joint clipping alone would bend it).
+    ``yaw = 0`` is the rest pose's TCP frame diag(1, -1, -1); the fingers open along its y.
     """
-    pos = data.site_xpos[idx.tcp_site]
-    cur = data.site_xmat[idx.tcp_site].reshape(3, 3)
-    step_pos = pos + clip_norm(target_pos - pos, max_dp)
-    w = clip_norm(mat_to_rotvec(target_mat @ cur.T), max_dr)
-    step_mat = rotvec_to_mat(w) @ cur
-    return panda.ik_action(mjx_model, data, idx, step_pos, step_mat, gripper, rot_weight=1.0)
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ jnp.diag(jnp.array([1.0, -1.0, -1.0]))
+
+
+def wrap_angle(x: jax.Array) -> jax.Array:
+    """Angle wrapped to [-pi, pi)."""
+    return (x + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def wrap_yaw_quarter(yaw: jax.Array) -> jax.Array:
+    """A cube's yaw folded into [-pi/4, pi/4] (its four faces are equivalent for a grasp)."""
+    q = jnp.pi / 2
+    return yaw - q * jnp.round(yaw / q)
