@@ -5,9 +5,9 @@ A subclass builds its model on ``_new_spec`` / ``_set_contacts``, samples an ini
 (``terms``) and observation block (``_extra_obs``); this class turns them into Brax states:
 
 * observation: ManiSkill's flat state, qpos 9, qvel 9, tcp_pose 7, then the task's block;
-* ``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``) after a step, 0 at
-  reset (a reset is no transition, as in Brax and MuJoCo Playground); ``done`` on fail, and on
-  success only with ``terminate_on_success`` (``tasks.base.episode_done``), 0 at reset;
+* ``reward = dense / max_dense`` (ManiSkill's default ``normalized_dense``), at reset too (as
+  anymal_reach); ``done`` on fail, and on success only with ``terminate_on_success``
+  (``tasks.base.episode_done``);
 * metrics: every reward term as ``reward/<term>``, ``success``, ``fail``, ``dense``,
   ``bad_action`` (a non-finite action was zeroed) and ``nan`` (``tasks.base.nan_guard``);
   ``info`` holds nothing of the task's own (Brax's wrappers add theirs).
@@ -135,7 +135,7 @@ class PandaTask(MjxTask):
         t = self.terms(data)
         success = t["success"].astype(jnp.float32)
         fail = jnp.asarray(t["fail"], jnp.float32)
-        metrics = {} if prev is None else dict(prev.metrics)
+        metrics = {"nan": jnp.float32(0.0)} if prev is None else dict(prev.metrics)
         # NaN-free metrics: nan_guard fixes reward and obs, but metrics feed episode sums.
         metrics.update(
             {f"reward/{k}": jnp.nan_to_num(t[k]).astype(jnp.float32) for k in self.reward_terms}
@@ -146,14 +146,9 @@ class PandaTask(MjxTask):
             dense=jnp.nan_to_num(t["dense"]).astype(jnp.float32),
             bad_action=jnp.asarray(bad_action, jnp.float32),
         )
-        if prev is None:
-            metrics["nan"] = jnp.float32(0.0)
-            reward = done = jnp.float32(0.0)
-            info = {}
-        else:
-            reward = jnp.asarray(t["dense"] / self.max_dense, jnp.float32)
-            done = episode_done(self._config, success, fail)
-            info = prev.info
+        reward = jnp.asarray(t["dense"] / self.max_dense, jnp.float32)
+        done = episode_done(self._config, success, fail)
+        info = {} if prev is None else prev.info
         return nan_guard(State(data, self.observe(data), reward, done, metrics, info))
 
     def reset(self, rng: jax.Array) -> State:

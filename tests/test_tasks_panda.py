@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -12,6 +14,8 @@ import pytest
 from mujoco import mjx
 
 from rzjax.tasks import cache, panda, panda_model, scene
+from rzjax.tasks.panda_oracle import TOP_DOWN, cartesian_action
+from rzjax.tasks.pose import down_mat
 
 LIMITS = [
     (-2.8973, 2.8973),
@@ -82,6 +86,39 @@ def test_cache_loads_without_package(tmp_path, monkeypatch):
     assert panda_model.panda_mjcf() == xml  # served from the cache, package not needed
 
 
+def test_cache_key_follows_builder_source(tmp_path):
+    path = tmp_path / "builder.py"
+
+    def key(text, *inputs):
+        path.write_text(text)
+        spec = importlib.util.spec_from_file_location("builder", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return cache.source_key("robot", module, *inputs)
+
+    first = key("SIZE = 1\n")
+    assert first.startswith("robot_") and first == key("SIZE = 1\n")
+    assert key("SIZE = 22\n") != first  # an edited build can't load the stale entry
+    assert key("SIZE = 1\n", 0.5) != key("SIZE = 1\n", 0.25)  # nor changed imported inputs
+    assert panda_model.PANDA_KEY.startswith("panda_")
+
+
+def test_stiff_grip_spec():
+    plain = panda_model.new_panda_spec().compile()
+    stiff = panda_model.new_panda_spec(stiff_grip=True).compile()
+    assert panda_model.contact_pads(False) == ("left_pad", "right_pad")
+    assert panda_model.contact_pads(True) == panda_model.CAPSULE_PADS
+    for name in panda_model.CAPSULE_PADS:
+        g = stiff.geom(name)
+        assert g.type[0] == mujoco.mjtGeom.mjGEOM_CAPSULE and g.contype[0] == 0
+        with pytest.raises(KeyError):
+            plain.geom(name)
+    for name in panda.JOINTS:
+        dof = stiff.joint(name).dofadr[0]
+        assert stiff.dof_armature[dof] == panda_model.STIFF_ARMATURE
+        assert plain.dof_armature[plain.joint(name).dofadr[0]] == pytest.approx(0.1)
+
+
 def test_controller_maps():
     q = jnp.arange(9, dtype=jnp.float32) * 0.1
     a = jnp.array([1, -1, 0, 0.5, 0, 0, 0, -1.0])
@@ -120,6 +157,31 @@ def test_ik_step_moves_toward_target(model):
     cos = moved @ err / (np.linalg.norm(moved) * np.linalg.norm(err))
     assert cos > 0.9, cos
     assert np.all(np.abs(np.asarray(act)) <= 1.0)
+
+
+def test_cartesian_action_steps_toward_target(model):
+    d = mujoco.MjData(model)
+    d.qpos[:] = panda.REST_QPOS
+    mujoco.mj_forward(model, d)
+    idx = panda.PandaIndices.from_model(model)
+    task = SimpleNamespace(idx=idx, mjx_model=mjx.put_model(model))
+    tcp = jnp.asarray(d.site_xpos[idx.tcp_site])
+    target = tcp + jnp.array([0.03, -0.02, -0.04])
+
+    def both(dd):
+        free = cartesian_action(task, dd, target, 0.5, target_mat=down_mat(0.1), max_dp=0.02)
+        top = cartesian_action(task, dd, target, 0.5, yaw=0.1, max_dp=0.02, **TOP_DOWN)
+        return free, top
+
+    jacp = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, d, jacp, None, idx.tcp_site)
+    for act in jax.jit(both)(mjx.put_data(model, d)):
+        moved = jacp[:, :7] @ (0.1 * np.asarray(act[:7]))
+        err = np.asarray(target - tcp)
+        assert moved @ err / (np.linalg.norm(moved) * np.linalg.norm(err)) > 0.9
+        assert float(act[7]) == 0.5 and np.all(np.abs(np.asarray(act)) <= 1.0)
+    with pytest.raises(ValueError, match="exactly one"):
+        cartesian_action(task, mjx.put_data(model, d), target, 0.5)
 
 
 def test_look_at_conversion():
