@@ -7,7 +7,7 @@ base pose (-0.615, 0, 0) on the floor (z = 0, no table) with the ``panda`` rest 
 (joint 7 = +pi/4) and N(0, 0.02) arm noise, and the cabinet is procedural: a static carcass of
 box walls with a lower fixed front, one drawer (front panel, sides, bottom, back) on a slide
 joint of range [0, travel] (closed = 0, damping 10 N s/m, so the drawer does not coast open
-when knocked: uniform random actions open it on 0 of 300 seeds) and a vertical bar handle on 5 cm
+when knocked: uniform random actions open it on 0 of 1000 seeds) and a vertical bar handle on 5 cm
 standoffs whose centre is the reward's handle point. The carcass stands on locked planar joints
 (x, y, yaw: armature and damping 1e4, because MJX 3.17 does not move a mocap body's children),
 so every reset places the cabinet anew; MJX has one model per program, so the cabinet's *sizes*
@@ -85,7 +85,7 @@ class OpenDrawerConfig(TaskConfig):
     drawer_height: float = 0.16  # height of the drawer front
     drawer_travel: float = 0.26
     # At 1 N s/m one random flick coasted the drawer open (3.3 % of 300 random-action episodes,
-    # CPU MuJoCo); at 10 N s/m a knocked drawer stops within ~3 cm: 0/300, and the scripted
+    # CPU MuJoCo); at 10 N s/m a knocked drawer stops within ~3 cm: 0/1000, and the scripted
     # pull still succeeds on 8/8 seeds. 5 N of dry friction on top also gives 0/300 random
     # successes but makes the scripted grip slip (4/8).
     drawer_damping: float = 10.0

@@ -209,7 +209,7 @@ def test_02_completion_sense(tmp_path, monkeypatch):
     nb, out = _execute("02_completion_sense.ipynb", tmp_path, monkeypatch)
     for f in ("report.md", "table.csv", "keyframes.png", "potential_vs_completion.png"):
         assert (out / f).stat().st_size > 0, f
-    assert _mime_count(nb, "image/png") >= 3  # keyframes, potentials, seeded curves
+    assert _mime_count(nb, "image/png") >= 2  # keyframes, potentials (SMALL: no seeded run)
     tables = _markdown_tables(nb)
     assert len(tables) >= 2 and any("FTA" in t for t in tables)
     assert "RANDOM WEIGHTS" in _text(nb) and "J+ " in _text(nb)

@@ -60,7 +60,7 @@ def test_reset_ranges(h):
 
 
 def test_random_actions_and_nan(h):
-    tc.check_random_rollout(h, steps=100)
+    tc.check_random_rollout(h, steps=h.env.episode_length)
     tc.check_nan_action(h)
 
 
