@@ -70,7 +70,7 @@ __all__ = ["PegInsertion", "PegInsertionConfig", "box_walls", "peg_terms", "samp
 
 @dataclasses.dataclass(frozen=True)
 class PegInsertionConfig(TaskConfig):
-    """PegInsertionSide-v1 constants (ManiSkill section 4); geometry fixed per instance."""
+    """PegInsertionSide-v1 constants (ManiSkill's ``peg_insertion_side.py``), one geometry."""
 
     episode_length: int = 100
     sim_dt: float = 0.005
