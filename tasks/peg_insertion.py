@@ -73,6 +73,8 @@ class PegInsertionConfig(TaskConfig):
     """PegInsertionSide-v1 constants (ManiSkill's ``peg_insertion_side.py``), one geometry."""
 
     episode_length: int = 100
+    # 10 substeps: at sim_dt 0.01 (5 substeps, half the physics cost) the scripted insertion
+    # succeeds on 2 of 8 seeds (CPU MJX, with 8 or 6 iterations; the peg slips or NaNs).
     sim_dt: float = 0.005
     # 8 Newton iterations (MJX ALOHA scenes use 8-10): with 4 the squeezed peg's contacts
     # do not converge and the peg is launched out of the grasp on about a third of seeds.
