@@ -174,6 +174,7 @@ def test_pipeline_writes_tables_and_figures(tmp_path):
     assert phi0 == pytest.approx(0.7 * float(e0 @ g) - 0.3, abs=1e-5)
     assert res.paper["clip_direct_a1"][0].potentials[0] == pytest.approx(float(e0 @ g), abs=1e-5)
     paths = {**write_tables(res, tmp_path), **write_figures(res, tmp_path)}
+    assert {"keyframes", "potentials", "seeded"} <= set(paths)  # seeded runs: their figure
     for p in paths.values():
         assert p.is_file() and p.stat().st_size > 0
     md = paths["md"].read_text()
