@@ -78,6 +78,8 @@ class PegInsertionConfig(TaskConfig):
     sim_dt: float = 0.005
     # 8 Newton iterations (MJX ALOHA scenes use 8-10): with 4 the squeezed peg's contacts
     # do not converge and the peg is launched out of the grasp on about a third of seeds.
+    # 6 iterations: 16/16 scripted insertions (CPU MJX, seeds 0-15, one NaN after success),
+    # the cheaper candidate to confirm on 100 seeds and in PPO before it becomes the default.
     solver_iterations: int = 8
     peg_half_length: float = 0.105  # L; ManiSkill draws U(0.085, 0.125) per env
     peg_half_width: float = 0.02  # r; ManiSkill draws U(0.015, 0.025) per env
