@@ -53,7 +53,7 @@ class PandaTask(MjxTask):
         self.idx = panda.PandaIndices.from_model(m)
         self._robot_qpos = tuple(self.idx.qpos)
         self._robot_dof = tuple(self.idx.dof)
-        self.pads = tuple(m.geom(n).id for n in panda_model.contact_pads(self.stiff_grip))
+        self.pads = tuple(m.geom(n).id for n in self.pad_names)
 
     @property
     def action_size(self) -> int:
