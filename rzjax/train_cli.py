@@ -187,7 +187,10 @@ def run_cli(argv: list[str] | None, clip_names: Sequence[str], modes: Sequence[s
 
 
 def _run(argv, clip_names, modes, progress) -> int:
+    from rzjax import xla_cpu
     from rzjax.ppo_config import ppo_config
+
+    xla_cpu.configure()  # before JAX starts: XLA reads its flags once (docs/training.md)
 
     parser = build_parser(clip_names, modes)
     args = parser.parse_args(argv)

@@ -1,0 +1,76 @@
+"""XLA:CPU compiler settings that make MJX physics ~200x faster on a CPU.
+
+With XLA's CPU fusion emitters (jaxlib's default), a handful of the fusions XLA builds for
+MJX's kinematics (the quaternion chain down the Panda's body tree) take ~0.1 s each, so one
+batched push_cube step of 8 envs costs ~2 s on two cores. XLA's older elemental emitters
+(``--xla_cpu_use_fusion_emitters=false``) run the same step in ~8 ms, compile it faster, and
+agree with the default to float32 rounding (bench/cpu_physics.py, docs/training.md,
+"Training without a GPU"). Only XLA:CPU reads ``xla_cpu_*`` flags: GPU programs are unchanged.
+
+XLA reads ``XLA_FLAGS`` once, when JAX starts its backends, so ``configure()`` must run before
+JAX's first computation (``python -m rzjax.train`` calls it first thing); later it warns and
+changes nothing. ``jax.jit(fn, compiler_options=COMPILER_OPTIONS)`` applies the setting to one
+function at any time. Nothing here runs at import.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from collections.abc import MutableMapping
+
+__all__ = ["COMPILER_OPTIONS", "FLAGS", "configure", "with_flags"]
+
+FLAGS = {"xla_cpu_use_fusion_emitters": "false"}
+COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+# XLA aborts the process on a flag it does not know, so the flags go only to jaxlib
+# releases they were checked with.
+TESTED_JAXLIB = ("0.10.",)
+
+
+def with_flags(xla_flags: str) -> str:
+    """``xla_flags`` plus every flag of ``FLAGS`` it does not name (a flag already set wins)."""
+    named = {f.lstrip("-").split("=", 1)[0] for f in xla_flags.split()}
+    extra = [f"--{k}={v}" for k, v in FLAGS.items() if k not in named]
+    return " ".join([xla_flags.strip(), *extra]).strip()
+
+
+def _jaxlib_version() -> str:
+    from importlib.metadata import version
+
+    return version("jaxlib")
+
+
+def _jax_started() -> bool:
+    if "jax" not in sys.modules:
+        return False
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()
+
+
+def configure(environ: MutableMapping[str, str] | None = None) -> bool:
+    """Add ``FLAGS`` to ``XLA_FLAGS`` (this process's, or ``environ`` for a child process).
+
+    True when ``XLA_FLAGS`` names every flag (a value the user set is kept). False, with a
+    warning, when this process's JAX has already started (XLA read its flags then) or when the
+    installed jaxlib is not one the flags were checked with.
+    """
+    env = os.environ if environ is None else environ
+    current = env.get("XLA_FLAGS", "")
+    if with_flags(current) == current.strip():
+        return True  # already named (by an earlier call or by the user)
+    version = _jaxlib_version()
+    if not version.startswith(TESTED_JAXLIB):
+        warnings.warn(f"rzjax.xla_cpu: flags {FLAGS} were checked with jaxlib "
+                      f"{'/'.join(v + 'x' for v in TESTED_JAXLIB)}, not {version}; not set "
+                      "(MJX on CPU may be ~200x slower)", stacklevel=2)
+        return False
+    if environ is None and _jax_started():
+        warnings.warn("rzjax.xla_cpu.configure() ran after JAX started, so XLA keeps its "
+                      "flags: call it before any JAX computation, or start python with "
+                      f"XLA_FLAGS='{with_flags(current)}'", stacklevel=2)
+        return False
+    env["XLA_FLAGS"] = with_flags(current)
+    return True

@@ -1,0 +1,75 @@
+"""rzjax.xla_cpu: the fast XLA:CPU flags, where they are set, and that MJX's results stay."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rzjax.tasks as tasks
+from rzjax import train, xla_cpu
+
+FLAG = "--xla_cpu_use_fusion_emitters=false"
+
+
+def test_with_flags_appends_and_keeps_what_the_user_set():
+    assert xla_cpu.with_flags("") == FLAG
+    devices = "--xla_force_host_platform_device_count=4"
+    assert xla_cpu.with_flags(f" {devices} ") == f"{devices} {FLAG}"
+    assert xla_cpu.with_flags(xla_cpu.with_flags(devices)) == f"{devices} {FLAG}"
+    mine = "--xla_cpu_use_fusion_emitters=true"
+    assert xla_cpu.with_flags(mine) == mine
+
+
+def test_configure_a_child_environment():
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    assert xla_cpu.configure(env)
+    assert env["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=2 {FLAG}"
+
+
+def test_configure_refuses_an_untested_jaxlib(monkeypatch):
+    # XLA aborts on a flag it does not know: a jaxlib without the flag must never see it
+    monkeypatch.setattr(xla_cpu, "_jaxlib_version", lambda: "0.99.0")
+    env = {}
+    with pytest.warns(UserWarning, match="0.99.0"):
+        assert not xla_cpu.configure(env)
+    assert env == {}
+
+
+def test_configure_after_jax_started_warns_and_changes_nothing(monkeypatch):
+    jax.devices()
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    with pytest.warns(UserWarning, match="after JAX started"):
+        assert not xla_cpu.configure()
+    assert "XLA_FLAGS" not in os.environ
+
+
+def test_train_cli_sets_the_flags_before_jax_starts(monkeypatch):
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.setattr(xla_cpu, "_jax_started", lambda: False)  # as in a fresh process
+    with pytest.raises(SystemExit):  # a bad flag: exits before anything compiles
+        train.main(["--task", "point_mass", "--interval", "0"])
+    assert os.environ["XLA_FLAGS"] == FLAG
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="XLA:CPU compiler setting")
+def test_fast_cpu_compile_keeps_push_cube_results():
+    env = tasks.make("push_cube")
+    n, steps = 2, 3
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (steps, n, env.action_size),
+                                 minval=-1.0, maxval=1.0)
+
+    def rollout(s, acts):
+        return jax.lax.scan(lambda c, a: (jax.vmap(env.step)(c, a), None), s, acts)[0]
+
+    ref = jax.jit(rollout, compiler_options={"xla_cpu_use_fusion_emitters": True})(
+        state, actions)
+    fast = jax.jit(rollout, compiler_options=xla_cpu.COMPILER_OPTIONS)(state, actions)
+    moved = jnp.max(jnp.abs(ref.pipeline_state.qpos - state.pipeline_state.qpos))
+    assert moved > 0.05  # the arm really moved, so the comparison means something
+    for a, b in [(fast.pipeline_state.qpos, ref.pipeline_state.qpos),
+                 (fast.pipeline_state.qvel, ref.pipeline_state.qvel),
+                 (fast.obs, ref.obs), (fast.reward, ref.reward)]:
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-4, rtol=1e-4)
