@@ -30,25 +30,41 @@ import time
 from benchutil import write_results  # noqa: E402  (bench/ is on sys.path)
 from env_throughput import cpu_baseline  # noqa: E402
 
-FIELDS = ["piece", "xla", "model", "num_envs", "ms_per_step", "env_steps_per_s", "compile_s",
-          "vs_default", "max_diff", "loadavg"]
+FIELDS = [
+    "piece",
+    "xla",
+    "model",
+    "num_envs",
+    "ms_per_step",
+    "env_steps_per_s",
+    "compile_s",
+    "vs_default",
+    "max_diff",
+    "loadavg",
+]
 XLA_VARIANTS = {
     "default": {"xla_cpu_use_fusion_emitters": True},  # jaxlib's default, explicit
     "no_fusion_emitters": {"xla_cpu_use_fusion_emitters": False},
-    "no_fusion_emitters+no_eigen_threads": {"xla_cpu_use_fusion_emitters": False,
-                                            "xla_cpu_multi_thread_eigen": False},
+    "no_fusion_emitters+no_eigen_threads": {
+        "xla_cpu_use_fusion_emitters": False,
+        "xla_cpu_multi_thread_eigen": False,
+    },
 }
 
 
 def _parse():
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--task", default="push_cube")
     ap.add_argument("--envs", default="8")
     ap.add_argument("--steps", type=int, default=20, help="control steps per timed rollout")
     ap.add_argument("--repeats", type=int, default=3, help="timed rollouts per row (best)")
-    ap.add_argument("--quick", action="store_true",
-                    help="task.step with the fast XLA setting only (no default-XLA rows)")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="task.step with the fast XLA setting only (no default-XLA rows)",
+    )
     ap.add_argument("--out", default="results/cpu_physics")
     return ap.parse_args()
 
@@ -130,8 +146,11 @@ def run_row(task, piece: str, n: int, steps: int, options: dict, repeats: int = 
 def _diff(a, b) -> float:
     import numpy as np
 
-    pairs = [(a.pipeline_state.qpos, b.pipeline_state.qpos),
-             (a.pipeline_state.qvel, b.pipeline_state.qvel), (a.obs, b.obs)]
+    pairs = [
+        (a.pipeline_state.qpos, b.pipeline_state.qpos),
+        (a.pipeline_state.qvel, b.pipeline_state.qvel),
+        (a.obs, b.obs),
+    ]
     return float(max(np.max(np.abs(np.asarray(x) - np.asarray(y))) for x, y in pairs))
 
 
@@ -141,8 +160,13 @@ def _plan(args):
         return [("task.step", "no_fusion_emitters", m) for m in ("default", "jacobian=sparse")]
     plan = [(p, x, "default") for p in ("task.step", "physics", "mjx.step") for x in XLA_VARIANTS]
     fast = "no_fusion_emitters"
-    for model in ("unrolled_substeps", "iterations=1", "ls_iterations=1", "jacobian=sparse",
-                  "cone=pyramidal"):
+    for model in (
+        "unrolled_substeps",
+        "iterations=1",
+        "ls_iterations=1",
+        "jacobian=sparse",
+        "cone=pyramidal",
+    ):
         plan.append(("task.step", fast, model))
     return plan
 
@@ -169,23 +193,35 @@ def main() -> int:
 
     import rzjax.tasks as tasks
 
+    jax.config.update("jax_enable_compilation_cache", False)  # compile_s: a real compile
     if jax.default_backend() != "cpu":
         print(f"note: default backend is {jax.default_backend()}, this benchmark is for CPU")
     task = tasks.make(args.task)
     envs = [int(x) for x in args.envs.split(",")]
     cpu = cpu_baseline(task, 400)
-    print(f"MuJoCo C mj_step, one core: {cpu:,.0f} env-steps/s ({task.config.n_substeps} "
-          f"substeps each); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
-          f"x64={jax.config.jax_enable_x64}; load {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores", flush=True)
+    print(
+        f"MuJoCo C mj_step, one core: {cpu:,.0f} env-steps/s ({task.config.n_substeps} "
+        f"substeps each); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
+        f"x64={jax.config.jax_enable_x64}; load {os.getloadavg()[0]:.1f} on "
+        f"{os.cpu_count()} cores",
+        flush=True,
+    )
     rows, ref = [], {}
     for n in envs:
         for piece, xla, model in _plan(args):
-            ms, comp, out = run_row(_model(task, model), piece, n, args.steps,
-                                    XLA_VARIANTS[xla], args.repeats)
-            row = {"piece": piece, "xla": xla, "model": model, "num_envs": n,
-                   "ms_per_step": round(ms, 3), "env_steps_per_s": round(n / ms * 1e3, 1),
-                   "compile_s": round(comp, 1), "loadavg": round(os.getloadavg()[0], 1)}
+            ms, comp, out = run_row(
+                _model(task, model), piece, n, args.steps, XLA_VARIANTS[xla], args.repeats
+            )
+            row = {
+                "piece": piece,
+                "xla": xla,
+                "model": model,
+                "num_envs": n,
+                "ms_per_step": round(ms, 3),
+                "env_steps_per_s": round(n / ms * 1e3, 1),
+                "compile_s": round(comp, 1),
+                "loadavg": round(os.getloadavg()[0], 1),
+            }
             if model == "default":
                 ref.setdefault((piece, n), (ms, out))
                 ref[(piece, n, xla)] = (ms, out)
@@ -197,11 +233,15 @@ def main() -> int:
                 row["max_diff"] = f"{_diff(out, base[1]):.2g}"
             rows.append(row)
             print("  ".join(f"{k}={row.get(k, '')}" for k in FIELDS), flush=True)
-            meta = {"task": args.task, "steps": args.steps, "cpu_env_steps_per_s": cpu,
-                    "device": f"{platform.processor() or platform.machine()}, "
-                              f"{os.cpu_count()} cores",
-                    "xla_flags": os.environ.get("XLA_FLAGS", ""), "jax": jax.__version__,
-                    "date": time.strftime("%Y-%m-%d")}
+            meta = {
+                "task": args.task,
+                "steps": args.steps,
+                "cpu_env_steps_per_s": cpu,
+                "device": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+                "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                "jax": jax.__version__,
+                "date": time.strftime("%Y-%m-%d"),
+            }
             write_results(args.out, FIELDS, rows, meta)
     return 0
 

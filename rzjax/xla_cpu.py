@@ -63,14 +63,20 @@ def configure(environ: MutableMapping[str, str] | None = None) -> bool:
         return True  # already named (by an earlier call or by the user)
     version = _jaxlib_version()
     if not version.startswith(TESTED_JAXLIB):
-        warnings.warn(f"rzjax.xla_cpu: flags {FLAGS} were checked with jaxlib "
-                      f"{'/'.join(v + 'x' for v in TESTED_JAXLIB)}, not {version}; not set "
-                      "(MJX on CPU may be ~200x slower)", stacklevel=2)
+        warnings.warn(
+            f"rzjax.xla_cpu: flags {FLAGS} were checked with jaxlib "
+            f"{'/'.join(v + 'x' for v in TESTED_JAXLIB)}, not {version}; not set "
+            "(MJX on CPU may be ~200x slower)",
+            stacklevel=2,
+        )
         return False
     if environ is None and _jax_started():
-        warnings.warn("rzjax.xla_cpu.configure() ran after JAX started, so XLA keeps its "
-                      "flags: call it before any JAX computation, or start python with "
-                      f"XLA_FLAGS='{with_flags(current)}'", stacklevel=2)
+        warnings.warn(
+            "rzjax.xla_cpu.configure() ran after JAX started, so XLA keeps its "
+            "flags: call it before any JAX computation, or start python with "
+            f"XLA_FLAGS='{with_flags(current)}'",
+            stacklevel=2,
+        )
         return False
     env["XLA_FLAGS"] = with_flags(current)
     return True

@@ -58,18 +58,21 @@ def test_fast_cpu_compile_keeps_push_cube_results():
     env = tasks.make("push_cube")
     n, steps = 2, 3
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
-    actions = jax.random.uniform(jax.random.PRNGKey(1), (steps, n, env.action_size),
-                                 minval=-1.0, maxval=1.0)
+    actions = jax.random.uniform(
+        jax.random.PRNGKey(1), (steps, n, env.action_size), minval=-1.0, maxval=1.0
+    )
 
     def rollout(s, acts):
         return jax.lax.scan(lambda c, a: (jax.vmap(env.step)(c, a), None), s, acts)[0]
 
-    ref = jax.jit(rollout, compiler_options={"xla_cpu_use_fusion_emitters": True})(
-        state, actions)
+    ref = jax.jit(rollout, compiler_options={"xla_cpu_use_fusion_emitters": True})(state, actions)
     fast = jax.jit(rollout, compiler_options=xla_cpu.COMPILER_OPTIONS)(state, actions)
     moved = jnp.max(jnp.abs(ref.pipeline_state.qpos - state.pipeline_state.qpos))
     assert moved > 0.05  # the arm really moved, so the comparison means something
-    for a, b in [(fast.pipeline_state.qpos, ref.pipeline_state.qpos),
-                 (fast.pipeline_state.qvel, ref.pipeline_state.qvel),
-                 (fast.obs, ref.obs), (fast.reward, ref.reward)]:
+    for a, b in [
+        (fast.pipeline_state.qpos, ref.pipeline_state.qpos),
+        (fast.pipeline_state.qvel, ref.pipeline_state.qvel),
+        (fast.obs, ref.obs),
+        (fast.reward, ref.reward),
+    ]:
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=2e-4, rtol=1e-4)
