@@ -3,20 +3,23 @@
 Every row times ``jit(vmap(fn))`` run as one ``lax.scan`` of ``--steps`` control steps with a
 fixed random action sequence, after compiling it, and reports ms per batched step, env-steps/s,
 compile seconds and ``vs_default`` (speed over the default-XLA row of the same piece and env
-count, measured in the same process). ``max_diff`` is the largest |difference| of qpos, qvel and
+count, measured in the same process; ``vs_default_model`` for a model variant: over the default
+model with the same XLA setting). ``max_diff`` is the largest |difference| of qpos, qvel and
 obs after the same rollout (same reset, same actions) against the default-XLA row, or for a
 ``model`` variant against the default model under the same XLA setting.
 
 Pieces: ``task.step`` (the full step: 5 physics substeps, observation, reward, NaN guard),
 ``physics`` (``task.physics_step``: the substeps only), ``mjx.step`` (one physics substep).
 XLA variants are per-compile options (``jax.jit(..., compiler_options=...)``), so they are
-compared back to back in one process; ``model`` variants change the MJX model (they change
-results, for the breakdown only). The reference is MuJoCo's C ``mj_step`` on one core.
+compared back to back in one process; ``model`` variants change the MJX model or the substep
+loop (the solver ones change the physics: they are there to break the cost down). The
+reference is MuJoCo's C ``mj_step`` on one core.
 
     python bench/cpu_physics.py                               # 8 envs, the full table
-    python bench/cpu_physics.py --envs 1,8,32,128 --quick     # fast XLA only (+ sparse jacobian)
+    python bench/cpu_physics.py --envs 1,8,32,128 --quick --models jacobian=sparse
 
-Writes results/cpu_physics/{results.csv,results.json} and prints a table.
+Prints a table and writes it, results.csv and results.json to ``--out`` (results/cpu_physics).
+``vs_default`` is blank under ``--quick`` (no default-XLA row to compare with).
 """
 
 from __future__ import annotations
@@ -39,9 +42,17 @@ FIELDS = [
     "env_steps_per_s",
     "compile_s",
     "vs_default",
+    "vs_default_model",
     "max_diff",
     "loadavg",
 ]
+MODEL_VARIANTS = (
+    "unrolled_substeps",
+    "iterations=1",
+    "ls_iterations=1",
+    "jacobian=sparse",
+    "cone=pyramidal",
+)
 XLA_VARIANTS = {
     "default": {"xla_cpu_use_fusion_emitters": True},  # jaxlib's default, explicit
     "no_fusion_emitters": {"xla_cpu_use_fusion_emitters": False},
@@ -63,7 +74,12 @@ def _parse():
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="task.step with the fast XLA setting only (no default-XLA rows)",
+        help="task.step with the fast XLA setting only (no default-XLA rows), --models each",
+    )
+    ap.add_argument(
+        "--models",
+        default=",".join(MODEL_VARIANTS),
+        help=f"comma list of model variants, run with the fast XLA setting ({MODEL_VARIANTS})",
     )
     ap.add_argument("--out", default="results/cpu_physics")
     return ap.parse_args()
@@ -156,19 +172,15 @@ def _diff(a, b) -> float:
 
 def _plan(args):
     """(piece, xla, model) rows to run; defaults first so every row has its reference."""
+    models = [m for m in args.models.split(",") if m]
+    unknown = sorted(set(models) - set(MODEL_VARIANTS))
+    if unknown:
+        raise SystemExit(f"unknown --models {unknown}; valid: {', '.join(MODEL_VARIANTS)}")
+    fast = [("task.step", "no_fusion_emitters", m) for m in ["default", *models]]
     if args.quick:
-        return [("task.step", "no_fusion_emitters", m) for m in ("default", "jacobian=sparse")]
+        return fast
     plan = [(p, x, "default") for p in ("task.step", "physics", "mjx.step") for x in XLA_VARIANTS]
-    fast = "no_fusion_emitters"
-    for model in (
-        "unrolled_substeps",
-        "iterations=1",
-        "ls_iterations=1",
-        "jacobian=sparse",
-        "cone=pyramidal",
-    ):
-        plan.append(("task.step", fast, model))
-    return plan
+    return plan + fast[1:]
 
 
 def _model(task, name: str):
@@ -186,6 +198,13 @@ def _model(task, name: str):
     return _with_opt(task, **{key: int(value)})
 
 
+def _table(rows) -> str:
+    """Markdown table of ``rows`` (every column of ``FIELDS``)."""
+    lines = ["| " + " | ".join(FIELDS) + " |", "|" + "---|" * len(FIELDS)]
+    lines += ["| " + " | ".join(str(r.get(k, "")) for k in FIELDS) + " |" for r in rows]
+    return "\n".join(lines)
+
+
 def main() -> int:
     """Run the rows, print the table and write results/cpu_physics."""
     args = _parse()
@@ -199,13 +218,13 @@ def main() -> int:
     task = tasks.make(args.task)
     envs = [int(x) for x in args.envs.split(",")]
     cpu = cpu_baseline(task, 400)
-    print(
-        f"MuJoCo C mj_step, one core: {cpu:,.0f} env-steps/s ({task.config.n_substeps} "
-        f"substeps each); XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; "
-        f"x64={jax.config.jax_enable_x64}; load {os.getloadavg()[0]:.1f} on "
-        f"{os.cpu_count()} cores",
-        flush=True,
+    header = (
+        f"{args.task}, {args.steps} scanned steps; MuJoCo C mj_step, one core: {cpu:,.0f} "
+        f"env-steps/s ({task.config.n_substeps} substeps each); "
+        f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; jax {jax.__version__}; "
+        f"load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}"
     )
+    print(header, flush=True)
     rows, ref = [], {}
     for n in envs:
         for piece, xla, model in _plan(args):
@@ -223,7 +242,8 @@ def main() -> int:
                 "loadavg": round(os.getloadavg()[0], 1),
             }
             if model == "default":
-                ref.setdefault((piece, n), (ms, out))
+                if xla == "default":  # the baseline: jaxlib's default XLA, default model
+                    ref[(piece, n)] = (ms, out)
                 ref[(piece, n, xla)] = (ms, out)
             if (piece, n) in ref:
                 row["vs_default"] = round(ref[(piece, n)][0] / ms, 1)
@@ -231,6 +251,8 @@ def main() -> int:
             base = ref.get((piece, n, xla)) if model != "default" else ref.get((piece, n))
             if base is not None:
                 row["max_diff"] = f"{_diff(out, base[1]):.2g}"
+                if model != "default":
+                    row["vs_default_model"] = round(base[0] / ms, 2)
             rows.append(row)
             print("  ".join(f"{k}={row.get(k, '')}" for k in FIELDS), flush=True)
             meta = {
@@ -243,6 +265,10 @@ def main() -> int:
                 "date": time.strftime("%Y-%m-%d"),
             }
             write_results(args.out, FIELDS, rows, meta)
+    table = _table(rows)
+    print(table)
+    with open(os.path.join(args.out, "table.md"), "w") as f:
+        f.write(f"{header}\n\n{table}\n")
     return 0
 
 

@@ -1,9 +1,9 @@
-"""XLA:CPU compiler settings that make MJX physics ~200x faster on a CPU.
+"""XLA:CPU compiler settings that make MJX physics ~240x faster on a CPU.
 
 With XLA's CPU fusion emitters (jaxlib's default), a handful of the fusions XLA builds for
 MJX's kinematics (the quaternion chain down the Panda's body tree) take ~0.1 s each, so one
 batched push_cube step of 8 envs costs ~2 s on two cores. XLA's older elemental emitters
-(``--xla_cpu_use_fusion_emitters=false``) run the same step in ~8 ms, compile it faster, and
+(``--xla_cpu_use_fusion_emitters=false``) run the same step in 3-8 ms, compile it faster, and
 agree with the default to float32 rounding (bench/cpu_physics.py, docs/training.md,
 "Training without a GPU"). Only XLA:CPU reads ``xla_cpu_*`` flags: GPU programs are unchanged.
 
@@ -66,7 +66,7 @@ def configure(environ: MutableMapping[str, str] | None = None) -> bool:
         warnings.warn(
             f"rzjax.xla_cpu: flags {FLAGS} were checked with jaxlib "
             f"{'/'.join(v + 'x' for v in TESTED_JAXLIB)}, not {version}; not set "
-            "(MJX on CPU may be ~200x slower)",
+            "(MJX on CPU may be ~240x slower)",
             stacklevel=2,
         )
         return False

@@ -1,6 +1,8 @@
 """rzjax.xla_cpu: the fast XLA:CPU flags, where they are set, and that MJX's results stay."""
 
 import os
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -43,6 +45,41 @@ def test_configure_after_jax_started_warns_and_changes_nothing(monkeypatch):
     with pytest.warns(UserWarning, match="after JAX started"):
         assert not xla_cpu.configure()
     assert "XLA_FLAGS" not in os.environ
+
+
+FRESH_PROCESS = """
+import os
+from rzjax import xla_cpu
+assert xla_cpu.configure() and xla_cpu.configure()
+print(os.environ["XLA_FLAGS"])
+import jax, jax.numpy as jnp
+
+def f(x):
+    return jnp.sin(x) * jnp.cos(x[::-1]) + jnp.tanh(x).sum()
+
+def hlo(**options):
+    return jax.jit(f, compiler_options=options).lower(jnp.ones(64)).compile().as_text()
+
+print(len(jax.devices()), hlo() == hlo(**xla_cpu.COMPILER_OPTIONS),
+      hlo() == hlo(xla_cpu_use_fusion_emitters=True))
+"""
+
+
+def test_configure_in_a_fresh_process_reaches_xla():
+    # the user's flag stays, ours is added once, and XLA compiles with it (it is the
+    # same program as one compiled with COMPILER_OPTIONS, not the default one)
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    env["JAX_PLATFORMS"] = "cpu"
+    out = subprocess.run(
+        [sys.executable, "-c", FRESH_PROCESS],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    ).stdout.splitlines()
+    assert out == [f"--xla_force_host_platform_device_count=2 {FLAG}", "2 True False"]
 
 
 def test_train_cli_sets_the_flags_before_jax_starts(monkeypatch):
