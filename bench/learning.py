@@ -14,6 +14,7 @@ marked so: their times are not throughput figures.
 
     python bench/learning.py --tasks push_cube --rewards dense dense+zero --seeds 0 1 2
     python bench/learning.py --tasks push_cube --variant "term:task.terminate_on_success=true"
+    python bench/learning.py --rewards dense+zero --variant "b05:reward.beta=0.5,reward.interval=25"
 """
 
 from __future__ import annotations
@@ -42,16 +43,16 @@ FIELDS = ["task", "variant", "reward", "reward_model", "seeds", "steps", "comple
           "card", "timing"]
 
 
-def parse_variant(text: str) -> tuple[str, dict, dict]:
-    """``NAME:task.k=v,ppo.k=v`` -> (name, task overrides, PPO overrides)."""
+def parse_variant(text: str) -> tuple[str, dict, dict, dict]:
+    """``NAME:task.k=v,ppo.k=v,reward.k=v`` -> (name, task, PPO, RewardZeroConfig overrides)."""
     name, _, body = text.partition(":")
-    task, ppo = {}, {}
+    task, ppo, reward = {}, {}, {}
     for item in filter(None, (s.strip() for s in body.split(","))):
         key, eq, raw = item.partition("=")
         scope, dot, field = key.partition(".")
-        if not (eq and dot and scope in ("task", "ppo")):
-            raise ValueError(f"--variant item {item!r}: expected task.FIELD=VALUE or "
-                             "ppo.FIELD=VALUE")
+        if not (eq and dot and scope in ("task", "ppo", "reward")):
+            raise ValueError(f"--variant item {item!r}: expected task.FIELD=VALUE, "
+                             "ppo.FIELD=VALUE or reward.FIELD=VALUE")
         low = raw.strip().lower()
         if low in ("true", "false"):
             value = low == "true"
@@ -60,10 +61,10 @@ def parse_variant(text: str) -> tuple[str, dict, dict]:
                 value = ast.literal_eval(raw.strip())
             except (ValueError, SyntaxError):
                 value = raw.strip()
-        (task if scope == "task" else ppo)[field] = value
+        {"task": task, "ppo": ppo, "reward": reward}[scope][field] = value
     if not name:
         raise ValueError(f"--variant {text!r} needs a name: NAME:overrides")
-    return name, task, ppo
+    return name, task, ppo, reward
 
 
 def train_time_curve(rows: list[dict]) -> tuple[np.ndarray, float]:
@@ -94,18 +95,20 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
 
     from rzjax.experiment import Callback, experiment
     from rzjax.reward.config import RewardZeroConfig
-    from rzjax.train import reward_label, train
+    from rzjax.train import train
 
-    name, task_over, ppo_over = variant
+    name, task_over, ppo_over, reward_over = variant
     if args.steps:
         ppo_over = {"num_timesteps": args.steps, **ppo_over}
     ppo_over = {"num_eval_envs": args.eval_envs, **ppo_over}
-    rz = RewardZeroConfig(potential=args.potential, interval=args.interval)
+    rz = RewardZeroConfig(**{"potential": args.potential, "interval": args.interval,
+                             **reward_over})
     config = experiment(task, reward, seed=seed, reward_config=rz, clip=args.clip,
                         task_overrides=task_over, final_eval_envs=args.final_eval_envs,
                         train_metrics=False, **ppo_over)
     record = {"task": task, "variant": name, "reward": reward, "seed": seed,
-              "reward_model": reward_label(config), "task_overrides": task_over,
+              "reward_model": None, "task_overrides": task_over,
+              "reward_overrides": reward_over,
               "ppo": dataclasses.asdict(config.ppo), "rows": [], "final": None,
               "complete": False, "card": jax.devices()[0].device_kind,
               "timing": "shared" if args.shared_gpu else "exclusive",
@@ -122,11 +125,19 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
         os.replace(path + ".tmp", path)
 
     class Writer(Callback):
+        def on_start(self, run):
+            record["reward_model"] = run.reward_model
+
         def on_eval(self, row):
             record["rows"].append(dict(row))
             save()
 
-    result = train(config, [Writer()])
+    clip_model = None
+    if args.random_clip_weights and reward != "dense" and rz.potential != "oracle":
+        from ppo_sps import random_weight_clip
+
+        clip_model = random_weight_clip(args.clip)  # labelled RANDOM by clip.describe
+    result = train(config, [Writer()], clip_model=clip_model)
     record["final"], record["complete"] = result.final_eval, True
     save()
     return record
@@ -194,8 +205,11 @@ def markdown(rows: list[dict]) -> str:
         timing = "" if r["timing"] == "exclusive" else " (shared card: times not comparable)"
         if not r["complete"]:
             timing += " (cut short: last evaluation)"
+        reward = r["reward"]
+        if "RANDOM" in str(r.get("reward_model")):
+            reward += " (RANDOM-weight CLIP: wall time only, success means nothing)"
         lines.append(
-            f"| {r['task']} | {r['variant']} | {r['reward']} | {r['seeds']} | "
+            f"| {r['task']} | {r['variant']} | {reward} | {r['seeds']} | "
             f"{r['steps'] / 1e6:.1f}M | {r['success_once']:.3f} ± {r['success_once_std']:.3f} | "
             f"{r['success_at_end']:.3f} ± {r['success_at_end_std']:.3f} | {steps} | {secs} | "
             f"{r['card']}{timing} |")
@@ -311,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--potential", default="oracle", choices=["oracle", "clip_direct"])
     p.add_argument("--interval", type=int, default=1, help="Reward-Zero interval")
     p.add_argument("--clip", default="ViT-B-32")
+    p.add_argument("--random-clip-weights", action="store_true",
+                   help="the --clip architecture with RANDOM weights (wall-time cost only: its "
+                        "success means nothing; the run's reward_model says RANDOM WEIGHTS)")
     p.add_argument("--order", default="seed", choices=["seed", "reward"],
                    help="run order: seed-major or reward-major")
     p.add_argument("--shared-gpu", action="store_true",

@@ -9,15 +9,19 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-from rzjax.ppo_config import PPOConfig, ppo_config
-from rzjax.reward.config import RewardZeroConfig
+from rzjax.clip.config import model_names
+from rzjax.ppo_config import PPOConfig
+from rzjax.registry import ppo_config
 
-CLIP_NAMES = ("ViT-B-32", "ViT-B-16", "ViT-L-14", "tiny-random")
+if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package imports brax,
+    # and the command line imports this module before it quiets mujoco's import notices
+    from rzjax.reward.config import RewardZeroConfig
+
 REWARD_MODES = ("dense", "zero", "dense+zero")
 
-__all__ = ["CLIP_NAMES", "REWARD_MODES", "Callback", "ExperimentConfig", "TrainResult",
+__all__ = ["REWARD_MODES", "Callback", "ExperimentConfig", "RunInfo", "TrainResult",
            "experiment"]
 
 
@@ -26,12 +30,16 @@ class ExperimentConfig:
     """One PPO run: task (+ config overrides), PPO settings, reward, CLIP name and seed.
 
     Attributes:
-      task: a task name (``rzjax.tasks.names()``) or ``point_mass`` (the toy test fixture).
+      task: an env name (``rzjax.registry.names()``: the five tasks and the point_mass toy),
+        or a label of your own env passed to ``train(..., env=...)``.
       task_overrides: ``(field, value)`` pairs replacing fields of the task's config.
-      ppo: Brax PPO settings (``rzjax.ppo_config.ppo_config(task)`` holds the tuned ones).
+      ppo: Brax PPO settings; None (the default) takes the task's tuned ones
+        (``rzjax.registry.ppo_config(task)``). A task without tuned settings (your own env
+        passed to ``train(..., env=...)``) needs an explicit ``ppo``.
       reward: the Reward-Zero config, or None for the env's dense reward alone. Its ``mode``
         says whether Reward-Zero is added to the dense reward ("dense+zero") or replaces it.
-      clip: the CLIP model whose embeddings score frames (only used when ``reward`` needs CLIP).
+      clip: the CLIP model whose embeddings score frames (``rzjax.clip.model_names()``; only
+        used when ``reward`` needs CLIP).
       goal: goal sentences (a prompt ensemble); empty = the task's own goal.
       seed: the PPO seed (network init, env sampling); evaluation keys derive from it.
       final_eval_envs: episodes of the evaluation after training.
@@ -42,7 +50,7 @@ class ExperimentConfig:
     """
 
     task: str = "push_cube"
-    ppo: PPOConfig = dataclasses.field(default_factory=lambda: ppo_config("push_cube"))
+    ppo: PPOConfig | None = None
     reward: RewardZeroConfig | None = None
     clip: str = "ViT-B-32"
     goal: tuple[str, ...] = ()
@@ -54,8 +62,19 @@ class ExperimentConfig:
     max_devices: int | None = None
 
     def __post_init__(self):
-        if self.clip not in CLIP_NAMES:
-            raise ValueError(f"clip={self.clip!r} is not one of {', '.join(CLIP_NAMES)}")
+        if self.ppo is None:  # the task's own tuned settings, never another task's
+            try:
+                tuned = ppo_config(self.task)
+            except ValueError as e:
+                raise ValueError(f"{e}; pass ppo=PPOConfig(...) for a task without tuned "
+                                 "PPO settings") from None
+            object.__setattr__(self, "ppo", tuned)
+        elif not isinstance(self.ppo, PPOConfig):
+            raise TypeError(f"ppo must be a PPOConfig or None, got {self.ppo!r}")
+        if self.clip not in model_names():
+            raise ValueError(f"clip={self.clip!r} is not one of {', '.join(model_names())}")
+        from rzjax.reward.config import RewardZeroConfig
+
         if self.reward is not None and not isinstance(self.reward, RewardZeroConfig):
             raise TypeError(f"reward must be a RewardZeroConfig or None, got {self.reward!r}")
         if isinstance(self.goal, str):
@@ -88,6 +107,8 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
     ``reward`` is a mode ("dense", "dense+zero", "zero"); for the Reward-Zero modes
     ``reward_config`` (default ``RewardZeroConfig()``) gets that mode.
     """
+    from rzjax.reward.config import RewardZeroConfig
+
     if reward not in REWARD_MODES:
         raise ValueError(f"reward={reward!r} is not one of {', '.join(REWARD_MODES)}")
     rz = None
@@ -108,16 +129,35 @@ class TrainResult(NamedTuple):
     final_eval: dict[str, float]  # success_once, success_at_end, return (+ _std), wall_s
 
 
+@dataclasses.dataclass(frozen=True)
+class RunInfo:
+    """What ``Callback.on_start`` learns about a run before it trains."""
+
+    config: ExperimentConfig
+    env: Any  # the unshaped env (what evaluation runs)
+    reward_model: str  # the reward-model label (``rzjax.reward.describe``)
+    network_factory: Callable  # Brax's PPO network factory (``config.ppo.network_factory()``)
+    episode_length: int
+    start_step: int = 0  # the step training resumes from (0: a fresh run)
+    restore: str | None = None  # the checkpoint it resumes from
+
+    @property
+    def tag(self) -> str:
+        """The run's one-line name in logs and plot titles."""
+        c = self.config
+        return f"{c.task} {c.reward_mode} seed={c.seed} reward_model={self.reward_model}"
+
+
 class Callback:
     """Hooks of one training run; override what you need (all are no-ops here).
 
-    ``on_start`` gets a dict describing the run (config, env, reward-model label, the step
-    training resumes from); ``on_eval`` every evaluation row (``row['step']``, eval and
-    training metrics); ``on_params`` the parameters after each epoch (for checkpoints);
-    ``on_end`` the ``TrainResult``.
+    ``on_start`` gets the ``RunInfo`` (config, env, reward-model label, the step training
+    resumes from); ``on_eval`` every evaluation row (``row['step']``, eval and training
+    metrics); ``on_params`` the parameters after each epoch (for checkpoints), always after
+    that epoch's row; ``on_end`` the ``TrainResult``.
     """
 
-    def on_start(self, run: dict[str, Any]) -> None:
+    def on_start(self, run: RunInfo) -> None:
         """Called once before training."""
 
     def on_eval(self, row: dict[str, float]) -> None:

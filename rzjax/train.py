@@ -1,8 +1,9 @@
-"""Training: ``train(ExperimentConfig, callbacks) -> TrainResult``, and ``python -m rzjax.train``.
+"""Training: ``train(ExperimentConfig, callbacks) -> TrainResult``.
 
 Physics, rendering, CLIP and shaping run inside Brax's compiled training epoch; between epochs
 the host evaluates the policy on the *unshaped* env (the task's own reward and success, as
-ManiSkill reports them) and hands every row to the callbacks. See docs/training.md.
+ManiSkill reports them) and hands every row to the callbacks. See docs/training.md. The command
+line ``python -m rzjax.train`` is ``rzjax.train_cli``, a script on top of this library.
 """
 
 from __future__ import annotations
@@ -13,14 +14,12 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from rzjax.experiment import CLIP_NAMES, REWARD_MODES, Callback, ExperimentConfig, TrainResult
+from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 
-__all__ = ["NonFiniteTrainingError", "load_reward_model", "main", "make_env", "train"]
+__all__ = ["NonFiniteTrainingError", "make_env", "train"]
 
 # Brax's episode logger repeats the loss metrics; rows keep them under training/ only.
 _LOSS_KEYS = {"total_loss", "policy_loss", "v_loss", "entropy_loss", "kl_mean", "learning_rate"}
-ORACLE_LABEL = "oracle progress (ground truth, not CLIP)"
-DENSE_LABEL = "none (dense reward)"
 
 
 class NonFiniteTrainingError(FloatingPointError):
@@ -28,38 +27,12 @@ class NonFiniteTrainingError(FloatingPointError):
 
 
 def make_env(config: ExperimentConfig | str, **overrides):
-    """The Brax env of a config (task + overrides) or of a task name."""
+    """The Brax env of a config (task + overrides) or of an env name (``rzjax.registry``)."""
+    from rzjax import registry
+
     if isinstance(config, ExperimentConfig):
-        task, overrides = config.task, dict(config.task_overrides)
-    else:
-        task = config
-    if task == "point_mass":
-        from rzjax.reward.toy import PointMass
-
-        return PointMass(**{"physics": "euler", **overrides})
-    from rzjax import tasks
-
-    return tasks.make(task, **overrides)
-
-
-def load_reward_model(name: str):
-    """(LoadedCLIP, log label) for a CLIP name; a missing checkpoint raises
-    ``WeightsUnavailableError`` naming the command that fetches it."""
-    from rzjax import clip as rzclip
-
-    if name == "tiny-random":
-        return rzclip.tiny_random(0), rzclip.RANDOM_FIXTURE_LABEL
-    loaded = rzclip.load(name)
-    return loaded, (rzclip.RANDOM_FIXTURE_LABEL if loaded.config.random_fixture else name)
-
-
-def reward_label(config: ExperimentConfig, clip_label: str = "") -> str:
-    """The reward-model label every log line, table and plot of the run carries."""
-    if config.reward is None:
-        return DENSE_LABEL
-    if config.reward.potential == "oracle":
-        return ORACLE_LABEL
-    return clip_label or config.clip
+        return registry.make(config.task, **dict(config.task_overrides))
+    return registry.make(config, **overrides)
 
 
 def _check_finite(tree: Any, what: str, step: int) -> None:
@@ -71,6 +44,99 @@ def _check_finite(tree: Any, what: str, step: int) -> None:
             raise NonFiniteTrainingError(
                 f"non-finite {what} at step {step}: training stopped before saving them "
                 "(check the reward weights and scales; the last checkpoint is the last good one)")
+
+
+class _EvalSchedule:
+    """Brax's two host callbacks, turned into one metrics row per epoch and its checkpoint.
+
+    With ``run_evals=False``, Brax 0.14.2's ``ppo.train`` calls ``policy_params_fn(step, ...)``
+    at step 0 and after every epoch, each time *before* ``progress_fn(step, metrics)`` with that
+    epoch's training metrics (none at step 0); the training-episode metrics (``episode/...``)
+    reach ``progress_fn`` while the epoch runs. ``tests/test_train_callbacks.py`` pins this
+    order. So ``evaluate`` (from ``policy_params_fn``) evaluates the new parameters first, and
+    ``end_epoch`` (from ``progress_fn``) writes the row with that evaluation and the epoch's
+    training-episode metrics, then hands the parameters to ``on_params``.
+    """
+
+    def __init__(self, config: ExperimentConfig, env: Any, episode_length: int,
+                 callbacks: Sequence[Callback], run: RunInfo):
+        import jax
+
+        self.config, self.env, self.episode_length = config, env, episode_length
+        self.callbacks, self.offset, self.fresh = callbacks, run.start_step, run.restore is None
+        self.eval_key = jax.random.PRNGKey(10_000 + config.seed)
+        self.rows: list[dict[str, float]] = []
+        self.t0 = time.time()
+        self._evaluator = None
+        self._eval: dict[str, Any] = {}  # eval/ metrics of the newest parameters
+        self._episodes: dict[str, Any] = {}  # the newest training-episode metrics
+        self._pending: tuple[int, Any] | None = None  # (step, params) saved after their row
+
+    def policy_params_fn(self, step: int, make_policy, params) -> None:
+        """Brax's ``policy_params_fn``: ``evaluate``."""
+        self.evaluate(step, make_policy, params)
+
+    def progress_fn(self, step: int, metrics: dict) -> None:
+        """Brax's ``progress_fn``: ``record_episodes`` during an epoch, else ``end_epoch``."""
+        if any(k.startswith("episode/") for k in metrics):
+            self.record_episodes(metrics)
+        else:
+            self.end_epoch(step, metrics)
+
+    def evaluate(self, step: int, make_policy, params) -> None:
+        """Check and queue the new parameters, evaluate them; the initial row at step 0."""
+        from rzjax.evaluate import make_evaluator, summarize
+
+        if not self.config.evaluate:
+            if step > 0:
+                _check_finite(params, "policy/value parameters", self.offset + step)
+                self._pending = (self.offset + step, params)
+            return
+        if self._evaluator is None:
+            self._evaluator = make_evaluator(self.env, make_policy, self.config.ppo.num_eval_envs,
+                                             self.episode_length)
+        if step > 0:
+            _check_finite(params, "policy/value parameters", self.offset + step)
+            self._pending = (self.offset + step, params)  # saved once its row is logged
+        stats = summarize(self._evaluator(params, self.eval_key))
+        self._eval = {f"eval/{k}": v for k, v in stats.items()}
+        if step == 0 and self.fresh:
+            self._emit(0, self._eval)
+
+    def record_episodes(self, metrics: dict) -> None:
+        """Keep the newest training-episode metrics (Brax's loss keys are logged once, below)."""
+        self._episodes = {k: v for k, v in metrics.items()
+                          if k.split("/", 1)[1] not in _LOSS_KEYS
+                          and not k.startswith("episode/policy_dist")}
+
+    def end_epoch(self, step: int, metrics: dict) -> None:
+        """The epoch's row (evaluation + episodes + losses), then its parameters' checkpoint."""
+        for k in ("training/total_loss", "training/policy_loss", "training/v_loss"):
+            if k in metrics and not math.isfinite(float(metrics[k])):
+                raise NonFiniteTrainingError(
+                    f"non-finite {k} = {float(metrics[k])} at step {self.offset + step}: "
+                    "training stopped (check the reward weights and scales)")
+        self._emit(self.offset + step, {**self._eval, **self._episodes, **metrics,
+                                        "env_steps_per_s": metrics.get("training/sps",
+                                                                       float("nan"))})
+        # A checkpoint is written only after its metrics row, so a run cut in between
+        # resumes from an older checkpoint and drops the newer rows: no row is ever missing.
+        if self._pending is not None:
+            pstep, params = self._pending
+            self._pending = None
+            for cb in self.callbacks:
+                cb.on_params(pstep, params)
+
+    def _emit(self, step: int, metrics: dict) -> None:
+        row = {"step": float(step), "wall_s": time.time() - self.t0}
+        for k, v in metrics.items():
+            try:
+                row[k] = float(v)
+            except (TypeError, ValueError):
+                continue
+        self.rows.append(row)
+        for cb in self.callbacks:
+            cb.on_eval(row)
 
 
 def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: Any = None,
@@ -86,6 +152,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
 
     from rzjax import brax_compat
     from rzjax.evaluate import make_evaluator, summarize
+    from rzjax.reward.config import describe
 
     brax_compat.install()
     if jax.process_index() > 0:  # multi-host: process 0 alone evaluates, logs and checkpoints
@@ -96,108 +163,49 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     devices = min(config.max_devices or jax.local_device_count(), jax.local_device_count())
     ppo.validate(devices * jax.process_count())
     episode_length = int(getattr(env, "episode_length", 50))
-    clip_label, reward_kwargs = "", {}
+    reward_kwargs = {}
+    label = describe(None)
     if config.reward is not None:
         from rzjax.reward import RewardZero
 
         if config.uses_clip and clip_model is None:
-            clip_model, clip_label = load_reward_model(config.clip)
-        elif config.uses_clip:
-            from rzjax.clip import RANDOM_FIXTURE_LABEL
+            from rzjax import clip as rzclip
 
-            clip_label = RANDOM_FIXTURE_LABEL if clip_model.config.random_fixture else config.clip
+            clip_model = rzclip.load(config.clip)
+        rz = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
+                               config=config.reward)
+        label = rz.model_name
         # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
-        reward_kwargs = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
-                                          config=config.reward).ppo_kwargs(env)
-    label = reward_label(config, clip_label)
+        reward_kwargs = rz.ppo_kwargs(env)
     restore_path, offset = restore
     remaining = max(ppo.num_timesteps - offset, 0)
-    network_factory = ppo.network_factory()
-    run = {"config": config, "env": env, "reward_model": label, "start_step": offset,
-           "restore": restore_path, "network_factory": network_factory,
-           "episode_length": episode_length,
-           "tag": f"{config.task} {config.reward_mode} seed={config.seed} reward_model={label}"}
+    run = RunInfo(config=config, env=env, reward_model=label,
+                  network_factory=ppo.network_factory(), episode_length=episode_length,
+                  start_step=offset, restore=restore_path)
     for cb in callbacks:
         cb.on_start(run)
 
-    eval_key = jax.random.PRNGKey(10_000 + config.seed)
-    rows: list[dict[str, float]] = []
-    state: dict[str, Any] = {"eval": {}, "episode": {}, "evaluator": None}
-    t0 = time.time()
-
-    def emit(step: int, metrics: dict) -> None:
-        row = {"step": float(step), "wall_s": time.time() - t0}
-        for k, v in metrics.items():
-            try:
-                row[k] = float(v)
-            except (TypeError, ValueError):
-                continue
-        rows.append(row)
-        for cb in callbacks:
-            cb.on_eval(row)
-
-    def policy_params_fn(step, make_policy, params):
-        if not config.evaluate:
-            if step > 0:
-                _check_finite(params, "policy/value parameters", offset + step)
-                state["pending"] = (offset + step, params)
-            return
-        if state["evaluator"] is None:
-            state["evaluator"] = make_evaluator(env, make_policy, ppo.num_eval_envs,
-                                                episode_length)
-        if step > 0:
-            _check_finite(params, "policy/value parameters", offset + step)
-            state["pending"] = (offset + step, params)  # saved once its row is logged
-        stats = summarize(state["evaluator"](params, eval_key))
-        state["eval"] = {f"eval/{k}": v for k, v in stats.items()}
-        if step == 0 and restore_path is None:
-            emit(0, state["eval"])
-
-    def progress_fn(step, metrics):
-        if any(k.startswith("episode/") for k in metrics):  # training-episode callback
-            state["episode"] = {k: v for k, v in metrics.items()
-                                if k.split("/", 1)[1] not in _LOSS_KEYS
-                                and not k.startswith("episode/policy_dist")}
-            return
-        for k in ("training/total_loss", "training/policy_loss", "training/v_loss"):
-            if k in metrics and not math.isfinite(float(metrics[k])):
-                raise NonFiniteTrainingError(
-                    f"non-finite {k} = {float(metrics[k])} at step {offset + step}: training "
-                    "stopped (check the reward weights and scales)")
-        emit(offset + step, {**state["eval"], **state["episode"], **metrics,
-                             "env_steps_per_s": metrics.get("training/sps", float("nan"))})
-        # A checkpoint is written only after its metrics row, so a run cut in between
-        # resumes from an older checkpoint and drops the newer rows: no row is ever missing.
-        if state.get("pending") is not None:
-            pstep, params = state.pop("pending")
-            for cb in callbacks:
-                cb.on_params(pstep, params)
-
+    schedule = _EvalSchedule(config, env, episode_length, callbacks, run)
     make_policy, params, _ = ppo_train.train(
         env, **{**ppo.brax_kwargs(), "num_timesteps": remaining},
-        episode_length=episode_length, **reward_kwargs, network_factory=network_factory,
+        episode_length=episode_length, **reward_kwargs, network_factory=run.network_factory,
         seed=config.seed, run_evals=False, num_eval_envs=ppo.num_eval_envs,
         log_training_metrics=config.train_metrics, training_metrics_steps=ppo.env_steps_per_update,
-        restore_checkpoint_path=restore_path, progress_fn=progress_fn,
-        policy_params_fn=policy_params_fn, max_devices_per_host=devices)
-    wall = time.time() - t0
+        restore_checkpoint_path=restore_path, progress_fn=schedule.progress_fn,
+        policy_params_fn=schedule.policy_params_fn, max_devices_per_host=devices)
+    wall = time.time() - schedule.t0
     final: dict[str, float] = {}
     if config.evaluate:
         final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
         final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
     final.update(wall_s=wall, steps=float(offset + remaining), eval_envs=config.final_eval_envs)
-    result = TrainResult(make_policy, params, rows, final)
+    result = TrainResult(make_policy, params, schedule.rows, final)
     for cb in callbacks:
         cb.on_end(result)
     return result
 
 
-def main(argv: list[str] | None = None) -> int:
-    """CLI entry point; returns the exit code (2 = bad flags or missing CLIP weights)."""
-    from rzjax.train_cli import run_cli
+if __name__ == "__main__":  # ``python -m rzjax.train``: the command line on top of this module
+    from rzjax.train_cli import main
 
-    return run_cli(argv, CLIP_NAMES, REWARD_MODES)
-
-
-if __name__ == "__main__":
     sys.exit(main())

@@ -11,8 +11,8 @@ SHAPING_MODES = ("dense+zero", "zero")  # how R joins the env reward
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
 CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 # Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
-# renders one frame per reward step, so bigger frames only cost memory (10000 px ran out of it
-# after a long compile); refusing them in the config fails before anything is built.
+# renders one frame per reward step, so bigger frames only cost memory (a huge side runs out of
+# it, after a long compile); refusing them in the config fails before anything is built.
 MAX_RESOLUTION = 2048
 
 
@@ -108,3 +108,24 @@ class RewardZeroConfig:
     def uses_clip(self) -> bool:
         """Whether this configuration renders frames and runs CLIP."""
         return self.potential != "oracle"
+
+
+DENSE_LABEL = "none (dense reward)"
+ORACLE_LABEL = "oracle progress (ground truth, not CLIP)"
+
+
+def describe(config: RewardZeroConfig | None, model: str | None = None) -> str:
+    """The reward-model label every log line, table and plot carries.
+
+    ``config`` None is the dense reward alone; the oracle potential needs no model; otherwise
+    ``model`` is the image/text model's own label (``rzjax.clip.describe``, an embedder's
+    ``name``), which random-weight fixtures spell as such.
+    """
+    if config is None:
+        return DENSE_LABEL
+    if not config.uses_clip:
+        return ORACLE_LABEL
+    if not model:
+        raise ValueError(f"potential={config.potential!r} scores frames with a model: pass its "
+                         "label (rzjax.clip.describe(config), or the embedder's name)")
+    return model
