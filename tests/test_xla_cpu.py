@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import rzjax.tasks as tasks
-from rzjax import train, xla_cpu
+from rzjax import train_cli, xla_cpu
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 
@@ -86,7 +86,7 @@ def test_train_cli_sets_the_flags_before_jax_starts(monkeypatch):
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     monkeypatch.setattr(xla_cpu, "_jax_started", lambda: False)  # as in a fresh process
     with pytest.raises(SystemExit):  # a bad flag: exits before anything compiles
-        train.main(["--task", "point_mass", "--interval", "0"])
+        train_cli.main(["--task", "point_mass", "--interval", "0"])
     assert os.environ["XLA_FLAGS"] == FLAG
 
 
