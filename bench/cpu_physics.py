@@ -15,7 +15,7 @@ compared back to back in one process; ``model`` variants change the MJX model or
 loop (the solver ones change the physics: they are there to break the cost down). The
 reference is MuJoCo's C ``mj_step`` on one core.
 
-    python bench/cpu_physics.py                               # 8 envs, the full table
+    python bench/cpu_physics.py                               # 8 envs, the full table (~20 min on 2 cores)
     python bench/cpu_physics.py --envs 1,8,32,128 --quick --models jacobian=sparse
 
 Prints a table and writes it, results.csv and results.json to ``--out`` (results/cpu_physics).
