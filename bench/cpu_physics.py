@@ -15,8 +15,8 @@ compared back to back in one process; ``model`` variants change the MJX model or
 loop (the solver ones change the physics: they are there to break the cost down). The
 reference is MuJoCo's C ``mj_step`` on one core.
 
-    python bench/cpu_physics.py                               # 8 envs, the full table (~20 min on 2 cores)
-    python bench/cpu_physics.py --envs 1,8,32,128 --quick --models jacobian=sparse
+    python bench/cpu_physics.py                     # 8 envs, the full table (~20 min, 2 cores)
+    python bench/cpu_physics.py --envs 8,128,256 --quick --models ""   # the flag only, by envs
 
 Prints a table and writes it, results.csv and results.json to ``--out`` (results/cpu_physics).
 ``vs_default`` is blank under ``--quick`` (no default-XLA row to compare with).
