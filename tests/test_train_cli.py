@@ -84,3 +84,17 @@ def test_compare_plot_mean_std(tmp_path):
     np.testing.assert_allclose(s, [0.0, 0.1], atol=1e-12)
     path = plot_compare({"dense": runs, "dense+zero": runs}, str(tmp_path / "c.png"), "t")
     assert os.path.getsize(path) > 1000
+
+
+def test_many_envs_on_cpu_get_a_note(tmp_path, capsys):
+    # an existing run folder stops the CLI after the note, before any compilation
+    (tmp_path / "push_cube_dense_seed0").mkdir()
+    (tmp_path / "push_cube_dense_seed0" / "metrics.csv").write_text("step\n")
+    code = train_cli.main(["--task", "push_cube", "--reward", "dense", "--out", str(tmp_path),
+                           "--no-progress"])
+    err = capsys.readouterr().err
+    assert code != 0
+    assert "training push_cube with 4096 envs on a CPU" in err
+    code = train_cli.main(["--task", "push_cube", "--reward", "dense", "--out", str(tmp_path),
+                           "--no-progress", "--num-envs", "8"])
+    assert "envs on a CPU" not in capsys.readouterr().err
