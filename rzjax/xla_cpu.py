@@ -11,6 +11,14 @@ XLA reads ``XLA_FLAGS`` once, when JAX starts its backends, so ``configure()`` m
 JAX's first computation (``python -m rzjax.train`` calls it first thing); later it warns and
 changes nothing. ``jax.jit(fn, compiler_options=COMPILER_OPTIONS)`` applies the setting to one
 function at any time. Nothing here runs at import.
+
+``ENV`` gives XLA:CPU's intra-op thread pool one thread (``PJRT_NPROC=1``). jaxlib 0.10's batched
+LAPACK kernels split a batch across that pool and block until it is done; MJX factors a 15x15
+matrix per env several times a step (Cholesky: mass matrix, Newton solver, implicitfast
+integrator), and from 178 envs on (batch x 15^3 / 3 >= 200,000) two such kernels running at once
+on the two workers of a 2-core machine wait for each other forever. With one thread jaxlib runs
+every batch inline: the same LAPACK calls, so the same results. A ``PJRT_NPROC`` or ``NPROC``
+that the user set is kept.
 """
 
 from __future__ import annotations
@@ -20,10 +28,13 @@ import sys
 import warnings
 from collections.abc import MutableMapping
 
-__all__ = ["COMPILER_OPTIONS", "FLAGS", "configure", "with_flags"]
+__all__ = ["COMPILER_OPTIONS", "ENV", "FLAGS", "configure", "with_flags"]
 
 FLAGS = {"xla_cpu_use_fusion_emitters": "false"}
 COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+ENV = {"PJRT_NPROC": "1"}
+# XLA:CPU sizes its intra-op pool from the first of these that is set (else the core count).
+_POOL_SIZE_VARS = ("PJRT_NPROC", "NPROC")
 # XLA aborts the process on a flag it does not know, so the flags go only to jaxlib
 # releases they were checked with.
 TESTED_JAXLIB = ("0.10.",)
@@ -50,17 +61,23 @@ def _jax_started() -> bool:
     return xla_bridge.backends_are_initialized()
 
 
-def configure(environ: MutableMapping[str, str] | None = None) -> bool:
-    """Add ``FLAGS`` to ``XLA_FLAGS`` (this process's, or ``environ`` for a child process).
+def _missing_env(env: MutableMapping[str, str]) -> dict[str, str]:
+    if any(env.get(name) for name in _POOL_SIZE_VARS):
+        return {}  # the user sized the pool
+    return dict(ENV)
 
-    True when ``XLA_FLAGS`` names every flag (a value the user set is kept). False, with a
-    warning, when this process's JAX has already started (XLA read its flags then) or when the
-    installed jaxlib is not one the flags were checked with.
+
+def configure(environ: MutableMapping[str, str] | None = None) -> bool:
+    """Add ``FLAGS`` to ``XLA_FLAGS`` and ``ENV`` (this process's, or ``environ`` for a child).
+
+    True when ``XLA_FLAGS`` names every flag and the intra-op pool size is set (values the user
+    set are kept). False, with a warning, when this process's JAX has already started (XLA read
+    its settings then) or when the installed jaxlib is not one the settings were checked with.
     """
     env = os.environ if environ is None else environ
     current = env.get("XLA_FLAGS", "")
-    if with_flags(current) == current.strip():
-        return True  # already named (by an earlier call or by the user)
+    if with_flags(current) == current.strip() and not _missing_env(env):
+        return True  # already set (by an earlier call or by the user)
     version = _jaxlib_version()
     if not version.startswith(TESTED_JAXLIB):
         warnings.warn(
@@ -73,10 +90,12 @@ def configure(environ: MutableMapping[str, str] | None = None) -> bool:
     if environ is None and _jax_started():
         warnings.warn(
             "rzjax.xla_cpu.configure() ran after JAX started, so XLA keeps its "
-            "flags: call it before any JAX computation, or start python with "
-            f"XLA_FLAGS='{with_flags(current)}'",
+            "settings: call it before any JAX computation, or start python with "
+            f"XLA_FLAGS='{with_flags(current)}'"
+            + "".join(f" {k}={v}" for k, v in _missing_env(env).items()),
             stacklevel=2,
         )
         return False
     env["XLA_FLAGS"] = with_flags(current)
+    env.update(_missing_env(env))
     return True

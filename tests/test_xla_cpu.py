@@ -27,7 +27,17 @@ def test_with_flags_appends_and_keeps_what_the_user_set():
 def test_configure_a_child_environment():
     env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
     assert xla_cpu.configure(env)
-    assert env["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=2 {FLAG}"
+    assert env == {
+        "XLA_FLAGS": f"--xla_force_host_platform_device_count=2 {FLAG}",
+        "PJRT_NPROC": "1",
+    }
+
+
+@pytest.mark.parametrize("name", ["PJRT_NPROC", "NPROC"])
+def test_configure_keeps_a_pool_size_the_user_set(name):
+    env = {"XLA_FLAGS": FLAG, name: "8"}
+    assert xla_cpu.configure(env)
+    assert env == {"XLA_FLAGS": FLAG, name: "8"}
 
 
 def test_configure_refuses_an_untested_jaxlib(monkeypatch):
@@ -51,7 +61,8 @@ FRESH_PROCESS = """
 import os
 from rzjax import xla_cpu
 assert xla_cpu.configure() and xla_cpu.configure()
-print(os.environ["XLA_FLAGS"])
+print(os.environ["XLA_FLAGS"], os.environ["PJRT_NPROC"])
+import glob
 import jax, jax.numpy as jnp
 
 def f(x):
@@ -62,14 +73,18 @@ def hlo(**options):
 
 print(len(jax.devices()), hlo() == hlo(**xla_cpu.COMPILER_OPTIONS),
       hlo() == hlo(xla_cpu_use_fusion_emitters=True))
+names = [open(f).read().strip() for f in glob.glob("/proc/self/task/*/comm")]
+print(names.count("tf_XLAEigen") if names else "no /proc")
 """
 
 
 def test_configure_in_a_fresh_process_reaches_xla():
     # the user's flag stays, ours is added once, and XLA compiles with it (it is the
-    # same program as one compiled with COMPILER_OPTIONS, not the default one)
-    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    # same program as one compiled with COMPILER_OPTIONS, not the default one), and
+    # XLA:CPU's intra-op pool gets one worker thread (Linux names them tf_XLAEigen)
+    dropped = ("JAX_COMPILATION_CACHE_DIR", "PJRT_NPROC", "NPROC")
+    env = {k: v for k, v in os.environ.items() if k not in dropped}
+    env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=1"  # N devices: N threads
     env["JAX_PLATFORMS"] = "cpu"
     out = subprocess.run(
         [sys.executable, "-c", FRESH_PROCESS],
@@ -79,7 +94,8 @@ def test_configure_in_a_fresh_process_reaches_xla():
         timeout=120,
         check=True,
     ).stdout.splitlines()
-    assert out == [f"--xla_force_host_platform_device_count=2 {FLAG}", "2 True False"]
+    assert out[:2] == [f"--xla_force_host_platform_device_count=1 {FLAG} 1", "1 True False"]
+    assert out[2] in ("1", "no /proc")
 
 
 def test_train_cli_sets_the_flags_before_jax_starts(monkeypatch):
