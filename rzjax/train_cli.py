@@ -190,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     return run_main(lambda a: _run(a, progress), argv, on_interrupt=last_checkpoint)
 
 
-CPU_ENVS = 128  # more envs on a CPU: a note (256 stalled on a 2-core machine)
+CPU_ENVS = 128  # more envs on a CPU: a note (a CPU gets no faster per env step)
 
 
 def _run(argv, progress) -> int:
@@ -235,9 +235,8 @@ def _run(argv, progress) -> int:
           f"devices={jax.device_count()}")
     if jax.default_backend() == "cpu" and args.task != "point_mass" and ppo.num_envs > CPU_ENVS:
         print(f"note: training {args.task} with {ppo.num_envs} envs on a CPU: MJX runs ~1,400 "
-              f"env-steps/s on 2 cores and batches above {CPU_ENVS} envs have stalled there; "
-              f"use a GPU, or try --num-envs 8 --steps 512 (docs/training.md, Training without "
-              f"a GPU)", file=sys.stderr)
+              f"env-steps/s on 2 cores whatever the env count; use a GPU, or try --num-envs 8 "
+              f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
     env = tr.make_env(args.task)
     starts = []
     lead = jax.process_index() == 0  # multi-host: process 0 alone owns the run folders
