@@ -24,7 +24,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
-from rzjax import quiet_imports
+from rzjax import quiet_imports, xla_cpu
 from rzjax.errors import UserError
 
 DEBUG_FLAG = "--debug"
@@ -78,11 +78,13 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: Sequence[str]
     """Call `main(argv)`; print `[prog: ]error: <msg>` for `errors`; the exit code (0, 1, 130).
 
     Before `main` runs, mujoco.mjx's optional-backend notices are filtered out of stdout
-    (`rzjax.quiet_imports`). `debug` (default: `debug_enabled(argv)`) re-raises instead.
+    (`rzjax.quiet_imports`) and the fast XLA:CPU settings are set (`rzjax.xla_cpu`).
+    `debug` (default: `debug_enabled(argv)`) re-raises instead.
     Ctrl-C prints `interrupted` or `interrupted: <on_interrupt()>` (e.g. where the last
     checkpoint is) and returns 130. argparse's own usage errors (SystemExit 2) pass through.
     """
     quiet_imports.install()  # mujoco.mjx's "Failed to import warp" lines read as our errors
+    xla_cpu.configure()  # before JAX starts: MJX on a CPU ~250x faster (rzjax.xla_cpu)
     argv = None if argv is None else list(argv)
     if debug is None:
         debug = debug_enabled(argv)

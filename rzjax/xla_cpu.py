@@ -8,7 +8,7 @@ agree with the default to float32 rounding (bench/cpu_physics.py, docs/training.
 "Training without a GPU"). Only XLA:CPU reads ``xla_cpu_*`` flags: GPU programs are unchanged.
 
 XLA reads ``XLA_FLAGS`` once, when JAX starts its backends, so ``configure()`` must run before
-JAX's first computation (``python -m rzjax.train`` calls it first thing); later it warns and
+JAX's first computation (every rzjax command line calls it first thing); later it warns and
 changes nothing. ``jax.jit(fn, compiler_options=COMPILER_OPTIONS)`` applies the setting to one
 function at any time. Nothing here runs at import.
 

@@ -106,6 +106,18 @@ def test_train_cli_sets_the_flags_before_jax_starts(monkeypatch):
     assert os.environ["XLA_FLAGS"] == FLAG
 
 
+def test_every_command_line_sets_the_flags(monkeypatch):
+    # rzjax.cli.run_main (all CLIs: training, completion-sense, episodes, convert) sets them
+    from rzjax.cli import run_main
+
+    for name in ("XLA_FLAGS", "PJRT_NPROC", "NPROC"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(xla_cpu, "_jax_started", lambda: False)  # as in a fresh process
+    seen = {}
+    assert run_main(lambda argv: seen.update(os.environ) or 0, []) == 0
+    assert seen["XLA_FLAGS"] == FLAG and seen["PJRT_NPROC"] == "1"
+
+
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="XLA:CPU compiler setting")
 def test_fast_cpu_compile_keeps_push_cube_results():
     env = tasks.make("push_cube")
