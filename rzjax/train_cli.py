@@ -194,10 +194,7 @@ CPU_ENVS = 128  # more envs on a CPU: a note (a CPU gets no faster per env step)
 
 
 def _run(argv, progress) -> int:
-    from rzjax import xla_cpu
     from rzjax.registry import ppo_config
-
-    xla_cpu.configure()  # before JAX starts: XLA reads its flags once (docs/training.md)
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -31,7 +31,7 @@ from collections.abc import MutableMapping
 __all__ = ["COMPILER_OPTIONS", "ENV", "FLAGS", "configure", "with_flags"]
 
 FLAGS = {"xla_cpu_use_fusion_emitters": "false"}
-COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+COMPILER_OPTIONS = {k: v == "true" for k, v in FLAGS.items()}  # the same, for jax.jit
 ENV = {"PJRT_NPROC": "1"}
 # XLA:CPU sizes its intra-op pool from the first of these that is set (else the core count).
 _POOL_SIZE_VARS = ("PJRT_NPROC", "NPROC")
