@@ -1,4 +1,4 @@
-"""XLA:CPU compiler settings that make MJX physics ~240x faster on a CPU.
+"""XLA:CPU compiler settings that make MJX physics ~250x faster on a CPU.
 
 With XLA's CPU fusion emitters (jaxlib's default), a handful of the fusions XLA builds for
 MJX's kinematics (the quaternion chain down the Panda's body tree) take ~0.1 s each, so one
@@ -83,7 +83,7 @@ def configure(environ: MutableMapping[str, str] | None = None) -> bool:
         warnings.warn(
             f"rzjax.xla_cpu: flags {FLAGS} were checked with jaxlib "
             f"{'/'.join(v + 'x' for v in TESTED_JAXLIB)}, not {version}; not set "
-            "(MJX on CPU may be ~240x slower)",
+            "(MJX on CPU may be ~250x slower)",
             stacklevel=2,
         )
         return False
