@@ -34,6 +34,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchutil import write_results  # noqa: E402
 
 THRESHOLDS = (0.5, 0.8, 0.9)
+# exclusive: one process on the card; shared: several on one card; cpu: the CPU lane
+# (bench/cpu_learning.py, one process per core), seconds of a CPU core, not of a GPU
+TIMINGS = ("exclusive", "shared", "cpu")
 FIELDS = ["task", "variant", "reward", "reward_model", "seeds", "steps", "complete",
           "success_once",
           "success_once_std", "success_at_end", "success_at_end_std", "return",
@@ -111,7 +114,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
               "reward_overrides": reward_over,
               "ppo": dataclasses.asdict(config.ppo), "rows": [], "final": None,
               "complete": False, "card": jax.devices()[0].device_kind,
-              "timing": "shared" if args.shared_gpu else "exclusive",
+              "timing": args.timing or ("shared" if args.shared_gpu else "exclusive"),
               "date": time.strftime("%Y-%m-%d")}
     t0 = time.time()
 
@@ -202,7 +205,8 @@ def markdown(rows: list[dict]) -> str:
         steps = " / ".join(_fmt(r[f"steps_to_{int(t * 100)}"] / 1e6, 2) + ("M" if np.isfinite(
             r[f"steps_to_{int(t * 100)}"]) else "") for t in THRESHOLDS)
         secs = " / ".join(_fmt(r[f"train_s_to_{int(t * 100)}"], 1) for t in THRESHOLDS)
-        timing = "" if r["timing"] == "exclusive" else " (shared card: times not comparable)"
+        timing = {"exclusive": "", "cpu": " (CPU times: one core per run)"}.get(
+            r["timing"], " (shared card: times not comparable)")
         if not r["complete"]:
             timing += " (cut short: last evaluation)"
         reward = r["reward"]
@@ -226,7 +230,9 @@ def compare_markdown(rows: list[dict]) -> str:
         if reward != "dense" or zero is None:
             continue
         seeds = f"{dense['seeds']} / {zero['seeds']}"
-        if not dense["timing"] == zero["timing"] == "exclusive":
+        if dense["timing"] == zero["timing"] == "cpu":
+            variant += " (CPU seconds, one core per run)"
+        elif not dense["timing"] == zero["timing"] == "exclusive":
             variant += " (shared card: seconds not comparable)"
         metrics = [("final success_once", "success_once", 3)]
         for t in (50, 80):
@@ -310,8 +316,8 @@ def summarize(out: str) -> list[dict]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    """CLI entry point."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (the CPU lane parses its plan lines with it too)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", nargs="+", default=["push_cube"])
     p.add_argument("--rewards", nargs="+", default=["dense"],
@@ -332,30 +338,51 @@ def main(argv: list[str] | None = None) -> int:
                    help="run order: seed-major or reward-major")
     p.add_argument("--shared-gpu", action="store_true",
                    help="mark the runs' timings as measured on a shared card")
+    p.add_argument("--timing", default=None, choices=list(TIMINGS),
+                   help="label of the runs' timings (default: exclusive, or shared with "
+                        "--shared-gpu; the CPU lane passes cpu)")
     p.add_argument("--out", default="results/learning")
     p.add_argument("--summarize", action="store_true", help="only rebuild the summary")
+    p.add_argument("--no-summary", action="store_true",
+                   help="train only; leave the summary to a later --summarize")
+    return p
+
+
+def run_name(task: str, variant: str, reward: str, seed: int) -> str:
+    """The file stem of one run under ``<out>/runs``."""
+    return f"{task}__{variant}__{reward.replace('+', '_')}__seed{seed}"
+
+
+def planned_runs(args: argparse.Namespace) -> list[tuple[str, str, str, str, int]]:
+    """(name, task, variant text, reward, seed) of every run ``args`` asks for, in run order."""
+    texts = args.variant or ["default:"]
+    # seed-major (default): a cut-short call keeps balanced groups; reward-major finishes
+    # every seed of the first reward first
+    order = ([(s, r) for s in args.seeds for r in args.rewards] if args.order == "seed"
+             else [(s, r) for r in args.rewards for s in args.seeds])
+    return [(run_name(task, parse_variant(text)[0], reward, seed), task, text, reward, seed)
+            for task in args.tasks for text in texts for seed, reward in order]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI entry point."""
+    p = build_parser()
     args = p.parse_args(argv)
     try:
-        variants = [parse_variant(v) for v in (args.variant or ["default:"])]
+        runs = planned_runs(args)
     except ValueError as e:
         p.error(str(e))
     if not args.summarize:
         os.makedirs(os.path.join(args.out, "runs"), exist_ok=True)
-        # seed-major (default): a cut-short call keeps balanced groups; reward-major finishes
-        # every seed of the first reward first
-        order = ([(s, r) for s in args.seeds for r in args.rewards] if args.order == "seed"
-                 else [(s, r) for r in args.rewards for s in args.seeds])
-        for task in args.tasks:
-            for variant in variants:
-                for seed, reward in order:
-                        name = f"{task}__{variant[0]}__{reward.replace('+', '_')}__seed{seed}"
-                        path = os.path.join(args.out, "runs", name + ".json")
-                        rec = run_one(task, variant, reward, seed, args, path)
-                        fe = rec["final"]
-                        print(f"{name}: success_once {fe['success_once']:.3f} success_at_end "
-                              f"{fe['success_at_end']:.3f} train {rec['rows'][-1]['train_s']:.1f}"
-                              f" s, compile {rec['compile_s']:.0f} s", flush=True)
-    summarize(args.out)
+        for name, task, text, reward, seed in runs:
+            path = os.path.join(args.out, "runs", name + ".json")
+            rec = run_one(task, parse_variant(text), reward, seed, args, path)
+            fe = rec["final"]
+            print(f"{name}: success_once {fe['success_once']:.3f} success_at_end "
+                  f"{fe['success_at_end']:.3f} train {rec['rows'][-1]['train_s']:.1f}"
+                  f" s, compile {rec['compile_s']:.0f} s", flush=True)
+    if not args.no_summary:
+        summarize(args.out)
     return 0
 
 
