@@ -81,7 +81,8 @@ def expand(plan_lines: list[tuple[str, list[str]]]) -> list[Run]:
                              f"{' '.join(args)}") from None
         for key in ("out", "summarize", "no_summary", "timing", "shared_gpu"):
             if getattr(ns, key) != parser.get_default(key):
-                raise ValueError(f"plan line {line_name!r}: the lane sets --{key.replace('_', '-')}")
+                flag = "--" + key.replace("_", "-")
+                raise ValueError(f"plan line {line_name!r}: the lane sets {flag}")
         base = _strip(args, ("--tasks", "--rewards", "--seeds", "--variant", "--order"))
         for name, task, text, reward, seed in learning.planned_runs(ns):
             argv = (*base, "--tasks", task, "--rewards", reward, "--seeds", str(seed),

@@ -20,6 +20,7 @@ import subprocess
 import tempfile
 from typing import Any, NamedTuple
 
+from rzjax import atomic
 from rzjax.errors import UserError
 
 RUN_FILES = ("metadata.json", "metrics.csv", "checkpoints", "final.json")
@@ -56,24 +57,13 @@ class ResumePoint(NamedTuple):
 
 
 def atomic_write(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` through a temp file in the same folder and a rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{os.path.basename(path)}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    """Write ``text`` to ``path`` atomically (``rzjax.atomic.write_text``)."""
+    atomic.write_text(path, text)
 
 
 def atomic_write_json(path: str, obj: Any) -> None:
     """``atomic_write`` of ``obj`` as indented JSON."""
-    atomic_write(path, json.dumps(obj, indent=2, default=str) + "\n")
+    atomic.write_json(path, obj)
 
 
 def code_version() -> str:
