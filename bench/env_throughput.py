@@ -13,8 +13,14 @@ error and skipped.
     python bench/env_throughput.py --tasks push_cube --envs 4096 \
         --variants "base;ls_iterations=4;sim_dt=0.0125"     # solver-setting variants (ratios)
 
-``--variants`` takes ``;``-separated override sets (``k=v,k=v``, passed to ``rzjax.tasks.make``;
-``base`` = the task's defaults); each variant row also reports its ratio to ``base``. XLA flags
+    python bench/env_throughput.py --tasks push_cube,peg_insertion --impl jax,warp
+                                                            # both physics backends, same card
+
+``--impl`` runs every row once per physics backend (``TaskConfig.impl``); each row after the
+first backend's also reports ``vs_first_impl``, its env-steps/s over the first backend's at the
+same task, variant and env count. ``--variants`` takes ``;``-separated override sets
+(``k=v,k=v``, passed to ``rzjax.tasks.make``; ``base`` = the task's defaults); each variant row
+also reports its ratio to ``base``. XLA flags
 (e.g. ``XLA_FLAGS=--xla_gpu_triton_gemm_any=true``) are recorded in every row.
 
 Writes results/env_throughput/{results.csv,results.json} and prints a table.
@@ -33,8 +39,9 @@ import traceback
 from benchutil import parse_variants, write_results  # noqa: E402  (bench/ is on sys.path)
 
 GOAL = {"push_cube": (4096, 300_000)}
-FIELDS = ["task", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
-          "cpu_env_steps_per_s", "ratio", "substeps", "vs_base", "xla_flags", "device", "note"]
+FIELDS = ["task", "impl", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
+          "cpu_env_steps_per_s", "ratio", "substeps", "vs_base", "vs_first_impl", "xla_flags",
+          "device", "note"]
 
 
 def _parse():
@@ -48,12 +55,20 @@ def _parse():
     ap.add_argument("--cpu-steps", type=int, default=400, help="control steps of the CPU baseline")
     ap.add_argument("--variants", default="base",
                     help="';'-separated override sets 'k=v,k=v' ('base' = task defaults)")
+    ap.add_argument("--impl", default="jax", metavar="IMPL,...",
+                    help="physics backends (TaskConfig.impl), e.g. jax,warp")
     ap.add_argument("--skip-cpu", action="store_true", help="skip the MuJoCo CPU baseline")
     ap.add_argument("--compile-only", action="store_true",
                     help="only compile every row (fills JAX_COMPILATION_CACHE_DIR so parallel "
                          "per-task warm-up runs cut a timed run's compile time)")
     ap.add_argument("--out", default="results/env_throughput")
-    return ap.parse_args()
+    args = ap.parse_args()
+    from rzjax.tasks.base import PHYSICS_IMPLS
+
+    bad = sorted(set(args.impl.split(",")) - set(PHYSICS_IMPLS))
+    if bad:
+        ap.error(f"--impl {args.impl!r}: unknown {bad}; valid: {', '.join(PHYSICS_IMPLS)}")
+    return args
 
 
 def cpu_baseline(env, steps: int, seed: int = 0) -> float:
@@ -155,47 +170,59 @@ def main() -> int:
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     envs = [int(x) for x in args.envs.split(",")]
     variants = parse_variants(args.variants)
+    impls = [i for i in args.impl.split(",") if i]
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     flags = os.environ.get("XLA_FLAGS", "")
     rows, skipped = [], {}
     for name in names:
-        base_sps = {}
-        for label, overrides in variants:
-            key = name if label == "base" else f"{name}[{label}]"
-            try:
-                env = tasks.make(name, **overrides)
-            except Exception as exc:  # unknown override for this task, or a broken build
-                skipped[key] = f"{type(exc).__name__}: {exc}"
-                print(f"[skip] {key}: {skipped[key]}", file=sys.stderr)
-                continue
-            if args.compile_only:
-                for n in envs:
-                    comp = mjx_row(env, n, args.steps, args.repeats, compile_only=True)[1]
-                    print(f"compiled {key} x {n} envs in {comp:.1f} s", flush=True)
-                continue
-            cpu = float("nan") if args.skip_cpu else cpu_baseline(env, args.cpu_steps)
-            for n in envs:
-                row = {"task": name, "variant": label, "num_envs": n, "steps": args.steps,
-                       "cpu_env_steps_per_s": cpu, "substeps": env.config.n_substeps,
-                       "xla_flags": flags, "device": device, "note": ""}
+        cpu = {}  # the MuJoCo C baseline does not depend on the backend: once per variant
+        first_sps = {}
+        for impl in impls:
+            base_sps = {}
+            for label, overrides in variants:
+                key = name if label == "base" else f"{name}[{label}]"
+                key = key if impl == impls[0] else f"{key}<{impl}>"
                 try:
-                    sps, comp, run_s = mjx_row(env, n, args.steps, args.repeats)
-                    row.update(env_steps_per_s=sps, compile_s=comp, run_s=run_s,
-                               ratio=sps / cpu)
-                    if label == "base":
-                        base_sps[n] = sps
-                    if n in base_sps:
-                        row["vs_base"] = sps / base_sps[n]
-                    goal = GOAL.get(name)
-                    if goal and goal[0] == n:
-                        row["note"] = (f"goal {goal[1]:,}/s: "
-                                       f"{'met' if sps >= goal[1] else 'NOT met'}")
-                except Exception as exc:  # e.g. out of memory at 8192 envs: keep the rest
-                    traceback.print_exc()
-                    row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
-                rows.append(row)
-                print(_fmt(row), flush=True)
-                _write(args.out, rows, skipped, device)  # keep finished rows if cut short
+                    env = tasks.make(name, **_backend(overrides, impl, max(envs)))
+                except Exception as exc:  # unknown override, a broken build, no warp here
+                    skipped[key] = f"{type(exc).__name__}: {exc}"
+                    print(f"[skip] {key}: {skipped[key]}", file=sys.stderr)
+                    continue
+                if args.compile_only:
+                    for n in envs:
+                        comp = mjx_row(env, n, args.steps, args.repeats, compile_only=True)[1]
+                        print(f"compiled {key} x {n} envs in {comp:.1f} s", flush=True)
+                    continue
+                if label not in cpu:
+                    cpu[label] = (float("nan") if args.skip_cpu
+                                  else cpu_baseline(env, args.cpu_steps))
+                for n in envs:
+                    row = {"task": name, "impl": impl, "variant": label, "num_envs": n,
+                           "steps": args.steps, "cpu_env_steps_per_s": cpu[label],
+                           "substeps": env.config.n_substeps, "xla_flags": flags,
+                           "device": device, "note": ""}
+                    try:
+                        sps, comp, run_s = mjx_row(env, n, args.steps, args.repeats)
+                        row.update(env_steps_per_s=sps, compile_s=comp, run_s=run_s,
+                                   ratio=sps / cpu[label])
+                        if label == "base":
+                            base_sps[n] = sps
+                        if n in base_sps:
+                            row["vs_base"] = sps / base_sps[n]
+                        if impl == impls[0]:
+                            first_sps[label, n] = sps
+                        elif (label, n) in first_sps:
+                            row["vs_first_impl"] = sps / first_sps[label, n]
+                        goal = GOAL.get(name)
+                        if goal and goal[0] == n:
+                            row["note"] = (f"goal {goal[1]:,}/s: "
+                                           f"{'met' if sps >= goal[1] else 'NOT met'}")
+                    except Exception as exc:  # e.g. out of memory at 8192 envs: keep the rest
+                        traceback.print_exc()
+                        row["note"] = f"{type(exc).__name__}: {str(exc)[:200]}"
+                    rows.append(row)
+                    print(_fmt(row), flush=True)
+                    _write(args.out, rows, skipped, device)  # keep finished rows if cut short
     if args.compile_only:
         return 0
     _write(args.out, rows, skipped, device)
@@ -203,20 +230,33 @@ def main() -> int:
     return 0
 
 
+def _backend(overrides: dict, impl: str, most_envs: int) -> dict:
+    """``overrides`` with ``impl``; warp's shared contact buffer sized for ``most_envs``."""
+    from rzjax.tasks.base import TaskConfig
+
+    out = {**overrides, "impl": impl}
+    if impl == "warp" and most_envs > TaskConfig.warp_max_envs:
+        out.setdefault("warp_max_envs", most_envs)
+    return out
+
+
 def _fmt(r: dict) -> str:
     sps = r.get("env_steps_per_s")
     name = r["task"] if r.get("variant", "base") == "base" else f"{r['task']}[{r['variant']}]"
+    name = name if r.get("impl", "jax") == "jax" else f"{name}<{r['impl']}>"
     if sps is None:
         return f"{name:<40} {r['num_envs']:>6}  failed: {r['note']}"
     vs = r.get("vs_base")
     vs = f"{vs:>7.2f}x" if vs is not None else f"{'-':>8}"
+    vi = r.get("vs_first_impl")
+    vi = f"{vi:>7.2f}x" if vi is not None else f"{'-':>8}"
     return (f"{name:<40} {r['num_envs']:>6} {sps:>14,.0f} {r['compile_s']:>9.1f} "
-            f"{r['cpu_env_steps_per_s']:>12,.0f} {r['ratio']:>8.1f}x {vs}  {r['note']}")
+            f"{r['cpu_env_steps_per_s']:>12,.0f} {r['ratio']:>8.1f}x {vs} {vi}  {r['note']}")
 
 
 def _table(rows, skipped) -> str:
     head = (f"{'task[variant]':<40} {'envs':>6} {'env-steps/s':>14} {'compile s':>9} "
-            f"{'cpu 1-core/s':>12} {'vs cpu':>9} {'vs base':>8}")
+            f"{'cpu 1-core/s':>12} {'vs cpu':>9} {'vs base':>8} {'vs impl1':>8}")
     lines = [head, "-" * len(head)] + [_fmt(r) for r in rows]
     lines += [f"skipped {k}: {v}" for k, v in skipped.items()]
     return "\n".join(lines)

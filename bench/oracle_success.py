@@ -8,6 +8,11 @@ oracle succeeds (ManiSkill's success at any step of the episode) on >= 90% of th
     python bench/oracle_success.py                      # all tasks, 100 seeds
     python bench/oracle_success.py --tasks push_cube --seeds 20
     python bench/oracle_success.py --quick              # CPU smoke test (8 seeds)
+    python bench/oracle_success.py --impl jax,warp      # both physics backends, same seeds
+
+With several ``--impl`` backends each task gets one row per backend (the first is the
+reference): ``seeds_differ`` lists the seeds whose oracle success differs from the reference
+row's, so "equal within noise" can be checked seed by seed.
 
 Writes results/oracle_success/{results.csv,results.json} and prints a table.
 """
@@ -23,9 +28,9 @@ import numpy as np
 from benchutil import parse_overrides, write_results  # noqa: E402  (bench/ is on sys.path)
 
 REQUIRED = 0.9
-FIELDS = ["task", "seeds", "oracle_success", "random_success", "mean_first_success_step",
+FIELDS = ["task", "impl", "seeds", "oracle_success", "random_success", "mean_first_success_step",
           "max_first_success_step", "success_at_end", "episode_length", "nan_episodes",
-          "compile_s", "run_s", "passed", "device", "note"]
+          "compile_s", "run_s", "seeds_differ", "passed", "device", "note"]
 
 
 def _parse():
@@ -37,8 +42,17 @@ def _parse():
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--set", default="", metavar="K=V,...",
                     help="task config overrides for every task, e.g. ls_iterations=4")
+    ap.add_argument("--impl", default="jax", metavar="IMPL,...",
+                    help="physics backends (TaskConfig.impl), e.g. jax,warp; the first is the "
+                         "reference of seeds_differ")
     ap.add_argument("--out", default="results/oracle_success")
-    return ap.parse_args()
+    args = ap.parse_args()
+    from rzjax.tasks.base import PHYSICS_IMPLS
+
+    bad = sorted(set(args.impl.split(",")) - set(PHYSICS_IMPLS))
+    if bad:
+        ap.error(f"--impl {args.impl!r}: unknown {bad}; valid: {', '.join(PHYSICS_IMPLS)}")
+    return args
 
 
 def evaluate(env, seeds) -> dict:
@@ -101,6 +115,11 @@ def summarise(succ, nan, rsucc, seeds) -> dict:
     }
 
 
+def seeds_differ(row: dict, reference: dict) -> list[int]:
+    """Seeds where ``row``'s oracle succeeded and ``reference``'s did not, or the reverse."""
+    return sorted(set(row["failed_seeds"]) ^ set(reference["failed_seeds"]))
+
+
 def main() -> int:
     """Evaluate the oracles, write results; exit code 1 when any oracle is below 90%."""
     args = _parse()
@@ -113,25 +132,32 @@ def main() -> int:
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     seeds = list(range(args.first_seed, args.first_seed + args.seeds))
     overrides = parse_overrides(args.set) if args.set else {}
+    impls = [i.strip() for i in args.impl.split(",") if i.strip()]
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     rows = []
     for name in names:
-        row = {"task": name, "seeds": len(seeds), "device": device,
-               "note": f"overrides {overrides}" if overrides else ""}
-        try:
-            env = tasks.make(name, **overrides)
-            row["episode_length"] = env.episode_length
-            res = evaluate(env, seeds)
-            row.update(res)
-            row["passed"] = res["oracle_success"] >= REQUIRED
-            if res["failed_seeds"]:
-                row["note"] += f" failed seeds {res['failed_seeds'][:20]}"
-        except Exception as exc:  # a task without an oracle yet: note it and go on
-            traceback.print_exc()
-            row.update(passed=False, note=f"{type(exc).__name__}: {str(exc)[:200]}")
-        rows.append(row)
-        print(_fmt(row), flush=True)
-        _write(args.out, rows, device, seeds)  # keep finished rows if cut short
+        reference = None
+        for impl in impls:
+            row = {"task": name, "impl": impl, "seeds": len(seeds), "device": device,
+                   "note": f"overrides {overrides}" if overrides else ""}
+            try:
+                env = tasks.make(name, **{**overrides, "impl": impl})
+                row["episode_length"] = env.episode_length
+                res = evaluate(env, seeds)
+                row.update(res)
+                row["passed"] = res["oracle_success"] >= REQUIRED
+                if res["failed_seeds"]:
+                    row["note"] += f" failed seeds {res['failed_seeds'][:20]}"
+                if reference is None:
+                    reference = row
+                else:
+                    row["seeds_differ"] = seeds_differ(row, reference)
+            except Exception as exc:  # a task without an oracle yet: note it and go on
+                traceback.print_exc()
+                row.update(passed=False, note=f"{type(exc).__name__}: {str(exc)[:200]}")
+            rows.append(row)
+            print(_fmt(row), flush=True)
+            _write(args.out, rows, device, seeds)  # keep finished rows if cut short
     print("\n".join(_fmt(r) for r in rows))
     return 0 if all(r.get("passed") for r in rows) else 1
 
@@ -143,14 +169,17 @@ def _write(out: str, rows: list[dict], device: str, seeds: list[int]) -> None:
 
 
 def _fmt(r: dict) -> str:
+    name = r["task"] if r.get("impl", "jax") == "jax" else f"{r['task']}[{r['impl']}]"
     if "oracle_success" not in r:
-        return f"{r['task']:<14} failed: {r['note']}"
-    return (f"{r['task']:<14} oracle {r['oracle_success']:6.1%}  random {r['random_success']:6.1%}"
+        return f"{name:<20} failed: {r['note']}"
+    differ = f"  seeds differing from the first --impl: {r['seeds_differ']}" if (
+        "seeds_differ" in r) else ""
+    return (f"{name:<20} oracle {r['oracle_success']:6.1%}  random {r['random_success']:6.1%}"
             f"  ({r['seeds']} seeds, first success step {r['mean_first_success_step']:.1f} mean, "
             f"{r['max_first_success_step']} latest, of {r['episode_length']}; success held to "
             f"the end {r['success_at_end']:.0%}; nan {r['nan_episodes']}, "
             f"compile {r['compile_s']:.0f}s)"
-            f"  {'PASS' if r['passed'] else 'FAIL'}  {r['note']}")
+            f"  {'PASS' if r['passed'] else 'FAIL'}  {r['note']}{differ}")
 
 
 if __name__ == "__main__":

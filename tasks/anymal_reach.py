@@ -229,7 +229,7 @@ class AnymalReach(MjxTask):
     def initial_data(self, goal_xy: jax.Array, qpos: jax.Array | None = None) -> mjx.Data:
         """Data at the standing keyframe (or ``qpos``) with the goal at ``goal_xy`` (forwarded)."""
         goal = jnp.concatenate([jnp.asarray(goal_xy, jnp.float32), jnp.zeros(1)])
-        data = mjx.make_data(self._mjx_model)
+        data = self.make_data()
         data = data.replace(
             qpos=self.standing_qpos if qpos is None else jnp.asarray(qpos, jnp.float32),
             ctrl=self.standing_joints,

@@ -13,7 +13,21 @@ import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-__all__ = ["MjxTask", "Oracle", "State", "TaskConfig", "episode_done", "nan_guard", "oracle"]
+__all__ = [
+    "PHYSICS_IMPLS",
+    "MjxTask",
+    "Oracle",
+    "State",
+    "TaskConfig",
+    "episode_done",
+    "nan_guard",
+    "oracle",
+    "require_warp",
+    "warp_buffer_sizes",
+]
+
+# mujoco-mjx's physics backends a task can step with (``TaskConfig.impl``).
+PHYSICS_IMPLS = ("jax", "warp")
 
 
 class Oracle(NamedTuple):
@@ -45,8 +59,21 @@ class TaskConfig:
     # episode (ManiSkill's ``ignore_terminations`` semantics, as in its evaluation): only
     # ``fail``, a physics NaN or the time limit do. True restores ManiSkill's terminations.
     terminate_on_success: bool = False
+    # mujoco-mjx's physics backend: "jax" (MJX's own JAX solver, any device) or "warp" (MuJoCo
+    # Warp's kernels called from inside the same compiled graph: CUDA GPUs, or the CPU for
+    # debugging; needs ``pip install "rzjax[warp]"``). Renderer, reward and PPO are the same.
+    impl: str = "jax"
+    # impl="warp" only: the most envs one vmapped call steps. MuJoCo Warp keeps one contact
+    # buffer for all envs of a call (MJX's JAX backend allocates per env and needs no bound);
+    # more envs than this can overflow it, which ``nan_guard`` turns into ended episodes.
+    warp_max_envs: int = 8192
 
     def __post_init__(self):
+        if self.impl not in PHYSICS_IMPLS:
+            raise ValueError(f"impl must be one of {PHYSICS_IMPLS}, got {self.impl!r}")
+        w = self.warp_max_envs
+        if isinstance(w, bool) or not isinstance(w, numbers.Integral) or w < 1:
+            raise ValueError(f"warp_max_envs must be an int >= 1, got {w!r}")
         n = self.episode_length
         if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
             raise ValueError(f"episode_length must be an int >= 1, got {n!r}")
@@ -79,7 +106,9 @@ def nan_guard(state: State) -> State:
     """End the episode and zero reward/obs where physics or observations went non-finite.
 
     A NaN must never reach PPO: the step is marked done (so auto-reset replaces the data),
-    counted in ``metrics['nan']`` and its reward and observation are zeroed.
+    counted in ``metrics['nan']`` and its reward and observation are zeroed. With
+    ``impl="warp"`` a step whose contacts or constraints overflowed MuJoCo Warp's buffers
+    (``mjx.Data._impl.overflow``: contacts were dropped) counts as such a step too.
     """
     data = state.pipeline_state
     finite = (
@@ -88,6 +117,9 @@ def nan_guard(state: State) -> State:
         & jnp.all(jnp.isfinite(state.obs))
         & jnp.isfinite(state.reward)
     )
+    overflow = getattr(getattr(data, "_impl", None), "overflow", None)  # warp data only
+    if overflow is not None:
+        finite = finite & jnp.all(overflow == 0)
     bad = ~finite
     metrics = dict(state.metrics)
     metrics["nan"] = jnp.maximum(metrics.get("nan", 0.0), bad.astype(jnp.float32))
@@ -120,10 +152,17 @@ class MjxTask(Env):
                 f"{type(self).__name__} needs a {self.config_class.__name__}, got "
                 f"{type(config).__name__}; build one with rzjax.tasks.make({self.name!r}, ...)"
             )
+        if config.impl == "warp":
+            require_warp()
         self._config = config
         self._mj_model = self._build_mj_model()
         self._mj_model.opt.timestep = config.sim_dt
-        self._mjx_model = mjx.put_model(self._mj_model)
+        # impl is always explicit: left out, MJX may pick warp on its own (MJX_GPU_DEFAULT_WARP).
+        self._mjx_model = mjx.put_model(self._mj_model, impl=config.impl)
+        self._warp_sizes = (
+            warp_buffer_sizes(self._mj_model, config.warp_max_envs)
+            if config.impl == "warp" else None
+        )
 
     # -- to implement ------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
@@ -174,6 +213,13 @@ class MjxTask(Env):
         """Brax backend name."""
         return "mjx"
 
+    def make_data(self) -> mjx.Data:
+        """A fresh ``mjx.Data`` of the task's model for its physics backend (``config.impl``)."""
+        if self._warp_sizes is None:
+            return mjx.make_data(self._mjx_model, impl="jax")
+        naconmax, njmax = self._warp_sizes
+        return mjx.make_data(self._mj_model, impl="warp", naconmax=naconmax, njmax=njmax)
+
     def physics_step(self, data: mjx.Data, ctrl: jax.Array) -> mjx.Data:
         """Hold ``ctrl`` constant for one control period of MJX substeps."""
         data = data.replace(ctrl=ctrl)
@@ -198,3 +244,37 @@ class MjxTask(Env):
             return rzr.render(scene, data, camera, height, width, opts)
 
         return fn
+
+
+def require_warp() -> None:
+    """Raise a one-line ``ImportError`` unless MJX can step with MuJoCo Warp (``impl="warp"``)."""
+    from mujoco.mjx import warp as mjxw  # MJX imported warp (or failed to) when it loaded
+
+    if mjxw.WARP_INSTALLED and mjxw.mujoco_warp is not None:
+        return
+    try:  # the reason, which MJX only printed
+        import warp  # noqa: F401
+
+        reason = "MJX's MuJoCo Warp failed to import" if mjxw.WARP_INSTALLED else (
+            "warp was installed after mujoco.mjx was imported")
+    except Exception as e:  # ImportError, or RuntimeError from a broken CUDA install
+        reason = f"{type(e).__name__}: {e}"
+    raise ImportError(
+        f"impl='warp' needs NVIDIA Warp, which is not usable here ({reason}); install it with "
+        "pip install 'rzjax[warp]' or use impl='jax'"
+    )
+
+
+def warp_buffer_sizes(mj_model: mujoco.MjModel, max_envs: int) -> tuple[int, int]:
+    """(naconmax, njmax) of MuJoCo Warp data for up to ``max_envs`` envs per vmapped call.
+
+    Per env they are what MJX's JAX backend allocates for the same model: every contact its
+    collision functions can return for every pair, and the constraint rows of all of those
+    plus limits and equalities. Warp fills them with active contacts only, so neither bound is
+    reached unless more than ``max_envs`` envs share one call (``naconmax`` is for all envs of
+    a call together; ``njmax`` is per env).
+    """
+    shapes = jax.eval_shape(lambda: mjx.make_data(mj_model, impl="jax"))
+    ncon = int(shapes._impl.contact.dist.shape[0])
+    nefc = int(shapes._impl.efc_J.shape[0])
+    return max(1, ncon) * max_envs, max(1, nefc)

@@ -163,6 +163,7 @@ class PegInsertion(PandaTask):
     camera = "render_camera"
     config_class = PegInsertionConfig
     reward_terms = ("reach", "grasp", "pre_insert", "insert")
+    grasp_test = True
     max_dense = 10.0
     stiff_grip = True
 

@@ -82,6 +82,7 @@ class StackCube(PandaTask):
     camera = "render_camera"
     config_class = StackCubeConfig
     reward_terms = ("reach", "place", "ungrasp", "static")
+    grasp_test = True
     max_dense = 8.0
 
     def __init__(self, config: StackCubeConfig = StackCubeConfig()):

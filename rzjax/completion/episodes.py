@@ -89,9 +89,25 @@ def task_fingerprint(name: str, env: Any) -> str:
     Source code is left out on purpose: a refactor that keeps the model and config keeps the
     stored states (the tests check them against the task's progress and a fresh rollout).
     """
-    parts = (name, env.goal, env.camera, repr(env.config), int(env.episode_length))
+    parts = (name, env.goal, env.camera, _model_config_repr(env.config), int(env.episode_length))
     key = repr((*parts, store.model_digest(env.mj_model)))
     return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+def _model_config_repr(config: Any) -> str:
+    """``repr(config)`` without the physics-backend fields (``impl``, ``warp_max_envs``).
+
+    Stored states are replayed (rendered), never re-simulated, so the backend a task would
+    step with does not change which stored episodes apply to it.
+    """
+    if not dataclasses.is_dataclass(config):
+        return repr(config)
+    items = ", ".join(
+        f"{f.name}={getattr(config, f.name)!r}"
+        for f in dataclasses.fields(config)
+        if f.repr and f.name not in ("impl", "warp_max_envs")
+    )
+    return f"{type(config).__qualname__}({items})"
 
 
 def paper_fingerprint(handle: TaskHandle) -> str:

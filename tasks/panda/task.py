@@ -47,6 +47,8 @@ class PandaTask(MjxTask):
     reward_terms: tuple[str, ...] = ()
     max_dense: float = 1.0
     stiff_grip: bool = False
+    # Tasks that call ``is_grasping``: with impl="warp" their pad pairs get contact sensors.
+    grasp_test: bool = False
 
     def __init__(self, config):
         super().__init__(config)
@@ -55,6 +57,7 @@ class PandaTask(MjxTask):
         self._robot_qpos = tuple(self.idx.qpos)
         self._robot_dof = tuple(self.idx.dof)
         self.pads = tuple(m.geom(n).id for n in self.pad_names)
+        self._pad_sensors = grasp.pad_sensors(m) if config.impl == "warp" else None
 
     @property
     def action_size(self) -> int:
@@ -83,6 +86,8 @@ class PandaTask(MjxTask):
         """Make ``pairs`` the only collisions (stiff contacts in a stiff-grip model)."""
         stiffness = mjcf.STIFF_CONTACT if self.stiff_grip else {}
         scene.add_pairs(spec, pairs, **stiffness)
+        if self.grasp_test and self._config.impl == "warp":
+            grasp.add_pad_sensors(spec, pairs, self.pad_names)
 
     @property
     def pad_names(self) -> tuple[str, str]:
@@ -100,8 +105,14 @@ class PandaTask(MjxTask):
 
     def is_grasping(self, data: mjx.Data, obj: int, max_angle_deg: float = 85.0) -> jax.Array:
         """ManiSkill's ``is_grasping(obj, max_angle)`` on the contact pads (``panda.grasp``)."""
+        if self._pad_sensors is not None and not self.grasp_test:
+            raise NotImplementedError(
+                f"{type(self).__name__} calls is_grasping but has no grasp_test = True, so "
+                "its impl='warp' model has no pad sensors"
+            )
         return grasp.is_grasping(
-            self._mjx_model, data, self.idx, obj, pads=self.pads, max_angle_deg=max_angle_deg
+            self._mjx_model, data, self.idx, obj, pads=self.pads, max_angle_deg=max_angle_deg,
+            sensors=self._pad_sensors,
         )
 
     def _initial_data(self, qpos: jax.Array, mocap_pos=None, mocap_quat=None) -> mjx.Data:
@@ -111,7 +122,7 @@ class PandaTask(MjxTask):
         """
         robot_q = qpos[jnp.asarray(self._robot_qpos)]
         ctrl = jnp.concatenate([robot_q[:7], jnp.full((2,), robot.GRIPPER_HIGH)])
-        data = mjx.make_data(self._mjx_model)
+        data = self.make_data()
         pos, quat = data.mocap_pos, data.mocap_quat
         for i, p in (mocap_pos or {}).items():
             pos = pos.at[i].set(p)
@@ -169,7 +180,7 @@ class PandaTask(MjxTask):
 
     def evaluate(self, qpos: jax.Array, qvel: jax.Array | None = None, **fields) -> dict:
         """Task terms of a hand-placed state (runs ``mjx.forward``; for tests and tools)."""
-        data = mjx.make_data(self._mjx_model)
+        data = self.make_data()
         data = data.replace(qpos=jnp.asarray(qpos, jnp.float32), **fields)
         if qvel is not None:
             data = data.replace(qvel=jnp.asarray(qvel, jnp.float32))

@@ -1,0 +1,125 @@
+"""The physics backend of a task (``TaskConfig.impl``): validation, refusal without NVIDIA Warp,
+the Warp buffer sizes, the pad contact sensors Warp's grasp test reads, and (where warp-lang is
+installed) one Warp step against the JAX backend."""
+
+from __future__ import annotations
+
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+from mujoco.mjx import warp as mjxw
+
+import rzjax.tasks as tasks
+from rzjax.tasks import scene
+from rzjax.tasks.base import TaskConfig, warp_buffer_sizes
+from rzjax.tasks.panda import grasp
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"impl": "mjx"}, r"impl must be one of \('jax', 'warp'\), got 'mjx'"),
+        ({"impl": None}, r"impl must be one of \('jax', 'warp'\), got None"),
+        ({"impl": "Warp"}, "got 'Warp'"),
+        ({"warp_max_envs": 0}, "warp_max_envs must be an int >= 1, got 0"),
+        ({"warp_max_envs": True}, "warp_max_envs must be an int >= 1, got True"),
+        ({"warp_max_envs": 4096.0}, "warp_max_envs must be an int >= 1, got 4096.0"),
+    ],
+)
+def test_every_task_config_checks_its_backend(fields, message):
+    with pytest.raises(ValueError, match=message):
+        TaskConfig(**fields)
+    for name in tasks.names():
+        with pytest.raises(ValueError, match=message):
+            type(tasks.default_config(name))(**fields)
+
+
+def test_jax_backend_is_the_default_and_explicit():
+    env = tasks.make("push_cube")
+    assert env.config.impl == "jax"
+    assert env.mjx_model.impl == mjx.Impl.JAX
+    assert env.make_data().impl == mjx.Impl.JAX
+    assert env._pad_sensors is None and env.mj_model.nsensor == 0  # JAX models get no sensors
+
+
+def test_warp_is_refused_where_it_cannot_be_imported(monkeypatch):
+    monkeypatch.setattr(mjxw, "WARP_INSTALLED", False)
+    monkeypatch.setitem(sys.modules, "warp", None)  # `import warp` raises ImportError
+    for name in tasks.names():
+        with pytest.raises(ImportError) as err:
+            tasks.make(name, impl="warp")
+        msg = str(err.value)
+        assert "\n" not in msg
+        assert msg.startswith("impl='warp' needs NVIDIA Warp, which is not usable here")
+        assert "pip install 'rzjax[warp]'" in msg and "impl='jax'" in msg
+    assert tasks.make("push_cube").mjx_model.impl == mjx.Impl.JAX  # jax is unaffected
+
+
+def test_warp_buffers_hold_every_contact_of_every_env():
+    m = tasks.make("stack_cube").mj_model
+    one, njmax = warp_buffer_sizes(m, 1)
+    assert warp_buffer_sizes(m, 4096) == (4096 * one, njmax)  # contacts shared, rows per env
+    assert one >= m.npair  # at least one contact per collision pair
+    assert njmax >= 3 * one  # condim-3 contacts: >= 3 constraint rows each
+
+
+def _pad_scene(with_sensors: bool) -> mujoco.MjModel:
+    """A box ("obj") resting on a box ("pad") on the floor, both pairs listed explicitly."""
+    spec = mujoco.MjSpec.from_string("""<mujoco><option cone="pyramidal"/><worldbody>
+      <geom name="floor" type="plane" size="1 1 .1"/>
+      <body pos="0 0 .05"><freejoint/><geom name="pad" type="box" size=".05 .05 .05"/></body>
+      <body pos=".01 0 .151"><freejoint/><geom name="obj" type="box" size=".03 .03 .03"
+        mass="0.5"/></body></worldbody></mujoco>""")
+    pairs = [("floor", "pad", 0.8), ("pad", "obj", 0.8)]
+    scene.add_pairs(spec, pairs)
+    if with_sensors:
+        grasp.add_pad_sensors(spec, pairs, ("pad",))
+    return spec.compile()
+
+
+def test_pad_sensors_give_the_contact_list_forces():
+    m, m0 = _pad_scene(True), _pad_scene(False)
+    sensors = grasp.pad_sensors(m)
+    pad, obj, floor = (m.geom(n).id for n in ("pad", "obj", "floor"))
+    assert set(sensors) == {(pad, obj), (pad, floor)}
+    d, d0 = mujoco.MjData(m), mujoco.MjData(m0)
+    for _ in range(300):  # settle: the object presses on the pad with its weight
+        mujoco.mj_step(m, d)
+    d0.qpos[:], d0.qvel[:] = d.qpos, d.qvel
+    mujoco.mj_forward(m, d)
+    mx0 = mjx.put_model(m0)
+    dx0 = jax.jit(mjx.forward)(mx0, mjx.put_data(m0, d0))
+    for other in (obj, floor):
+        sensed = d.sensordata[sensors[(pad, other)]:][:3]
+        listed = np.asarray(grasp.contact_force_on(mx0, dx0, pad, other))
+        np.testing.assert_allclose(sensed, listed, atol=2e-3 * np.abs(listed).max())
+    # The object's weight (0.5 kg) pushes the pad down.
+    np.testing.assert_allclose(d.sensordata[sensors[(pad, obj)]:][:3], [0, 0, -4.905], atol=0.02)
+
+
+@pytest.mark.skipif(not mjxw.WARP_INSTALLED, reason="warp-lang not installed "
+                    "(pip install 'rzjax[warp]'); its refusal is tested above")
+def test_warp_steps_like_jax():
+    envs = {impl: tasks.make("push_cube", impl=impl) for impl in ("jax", "warp")}
+    assert envs["warp"].mjx_model.impl == mjx.Impl.WARP
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (3, 2, 8), minval=-1.0, maxval=1.0)
+    qpos = {}
+    for impl, env in envs.items():
+
+        def roll(keys, env=env):
+            state = jax.vmap(env.reset)(keys)
+            for a in actions:
+                state = jax.vmap(env.step)(state, a)
+            return state
+
+        state = jax.jit(roll)(keys)
+        assert state.pipeline_state.impl == envs[impl].mjx_model.impl
+        assert not bool(jnp.any(state.metrics["nan"]))
+        qpos[impl] = np.asarray(state.pipeline_state.qpos)
+    np.testing.assert_allclose(qpos["warp"], qpos["jax"], atol=2e-3)
