@@ -24,6 +24,8 @@ __all__ = [
     "oracle",
     "require_warp",
     "warp_buffer_sizes",
+    "warp_dropping_overflows",
+    "warp_model",
 ]
 
 # mujoco-mjx's physics backends a task can step with (``TaskConfig.impl``).
@@ -108,7 +110,7 @@ def nan_guard(state: State) -> State:
     A NaN must never reach PPO: the step is marked done (so auto-reset replaces the data),
     counted in ``metrics['nan']`` and its reward and observation are zeroed. With
     ``impl="warp"`` a step whose contacts or constraints overflowed MuJoCo Warp's buffers
-    (``mjx.Data._impl.overflow``: contacts were dropped) counts as such a step too.
+    (``mjx.Data._impl.overflow``, ``warp_dropping_overflows``) counts as such a step too.
     """
     data = state.pipeline_state
     finite = (
@@ -119,7 +121,7 @@ def nan_guard(state: State) -> State:
     )
     overflow = getattr(getattr(data, "_impl", None), "overflow", None)  # warp data only
     if overflow is not None:
-        finite = finite & jnp.all(overflow == 0)
+        finite = finite & jnp.all((overflow & warp_dropping_overflows()) == 0)
     bad = ~finite
     metrics = dict(state.metrics)
     metrics["nan"] = jnp.maximum(metrics.get("nan", 0.0), bad.astype(jnp.float32))
@@ -158,7 +160,10 @@ class MjxTask(Env):
         self._mj_model = self._build_mj_model()
         self._mj_model.opt.timestep = config.sim_dt
         # impl is always explicit: left out, MJX may pick warp on its own (MJX_GPU_DEFAULT_WARP).
-        self._mjx_model = mjx.put_model(self._mj_model, impl=config.impl)
+        self._mjx_model = (
+            warp_model(self._mj_model) if config.impl == "warp"
+            else mjx.put_model(self._mj_model, impl="jax")
+        )
         self._warp_sizes = (
             warp_buffer_sizes(self._mj_model, config.warp_max_envs)
             if config.impl == "warp" else None
@@ -278,3 +283,26 @@ def warp_buffer_sizes(mj_model: mujoco.MjModel, max_envs: int) -> tuple[int, int
     ncon = int(shapes._impl.contact.dist.shape[0])
     nefc = int(shapes._impl.efc_J.shape[0])
     return max(1, ncon) * max_envs, max(1, nefc)
+
+
+def warp_dropping_overflows() -> int:
+    """MuJoCo Warp's overflow bits that mean contacts or constraint rows were dropped.
+
+    The solver's iteration limits (``ITERATIONS``, ``LS_ITERATIONS``) are left out: the tasks
+    cap their Newton and line-search iterations on purpose, as MJX's JAX solver does silently.
+    """
+    from mujoco.mjx import warp as mjxw
+
+    kind = mjxw.mjwp_types.OverflowType
+    return int(kind.ALL & ~(kind.ITERATIONS | kind.LS_ITERATIONS))
+
+
+def warp_model(mj_model: mujoco.MjModel) -> mjx.Model:
+    """``mjx.put_model(impl="warp")`` that prints only the overflows that drop contacts.
+
+    MuJoCo Warp prints a line from the device for every overflow of every step; the capped
+    solver iterations (see ``warp_dropping_overflows``) would print one every step.
+    """
+    m = mjx.put_model(mj_model, impl="warp")
+    quiet = int(m.opt._impl.warn_overflow) & warp_dropping_overflows()
+    return m.replace(opt=m.opt.replace(_impl=m.opt._impl.replace(warn_overflow=quiet)))

@@ -123,3 +123,26 @@ def test_warp_steps_like_jax():
         assert not bool(jnp.any(state.metrics["nan"]))
         qpos[impl] = np.asarray(state.pipeline_state.qpos)
     np.testing.assert_allclose(qpos["warp"], qpos["jax"], atol=2e-3)
+
+
+@pytest.mark.skipif(not mjxw.WARP_INSTALLED, reason="warp-lang not installed "
+                    "(pip install 'rzjax[warp]'); Warp data is the only data with overflow bits")
+def test_nan_guard_ends_steps_that_dropped_contacts_only():
+    from types import SimpleNamespace
+
+    from rzjax.tasks.base import State, nan_guard
+
+    kind = mjxw.mjwp_types.OverflowType
+
+    def guarded(bits):
+        data = SimpleNamespace(qpos=jnp.zeros(3), qvel=jnp.zeros(3),
+                               _impl=SimpleNamespace(overflow=jnp.int32(bits)))
+        s = State(data, jnp.ones(4), jnp.float32(1.0), jnp.float32(0.0), {}, {})
+        return nan_guard(s)
+
+    capped = guarded(kind.ITERATIONS | kind.LS_ITERATIONS)  # the tasks cap iterations on purpose
+    assert float(capped.done) == 0.0 and float(capped.reward) == 1.0
+    for bits in (kind.NARROWPHASE, kind.BROADPHASE, kind.NEFC, kind.NARROWPHASE | kind.ITERATIONS):
+        dropped = guarded(bits)
+        assert float(dropped.done) == 1.0 and float(dropped.reward) == 0.0
+        assert float(dropped.metrics["nan"]) == 1.0
