@@ -325,7 +325,8 @@ def keyframe_data(env: Any, states: Mapping[str, np.ndarray]) -> Any:
 
     k = int(next(iter(states.values())).shape[0])
     # put_data converts on the host (milliseconds); mjx.make_data runs op by op (seconds).
-    base = mjx.put_data(env.mj_model, mujoco.MjData(env.mj_model))
+    # The frames are rendered from public fields only, so JAX-layout data serves any backend.
+    base = mjx.put_data(env.mj_model, mujoco.MjData(env.mj_model), impl="jax")
     data = jax.tree_util.tree_map(lambda x: np.broadcast_to(np.asarray(x), (k, *np.shape(x))), base)
     return data.replace(**{f: np.asarray(v) for f, v in states.items()})
 

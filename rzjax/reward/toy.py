@@ -47,7 +47,7 @@ class PointMass(Env):
         if physics not in ("mjx", "euler"):
             raise ValueError(f"physics={physics!r}; valid: 'mjx', 'euler'")
         self._mj_model = mujoco.MjModel.from_xml_string(_XML)
-        self._mjx_model = mjx.put_model(self._mj_model)
+        self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
         self._target = jnp.asarray(target, jnp.float32)
         self._n_substeps = n_substeps
         self._physics = physics
@@ -94,7 +94,7 @@ class PointMass(Env):
     def reset(self, rng: jax.Array) -> State:
         """Start within 5 cm of the origin, at rest."""
         qpos = jax.random.uniform(rng, (2,), minval=-0.05, maxval=0.05)
-        data = mjx.make_data(self._mjx_model).replace(qpos=qpos)
+        data = mjx.make_data(self._mjx_model, impl="jax").replace(qpos=qpos)
         if self._physics == "mjx":
             data = mjx.forward(self._mjx_model, data)
         zero = jnp.zeros(())
