@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import csv
+import io
 import json
 import os
 import time
@@ -59,11 +60,14 @@ def parse_variants(text: str) -> list[tuple[str, dict]]:
 
 def write_results(out: str, fields: list[str], rows: list[dict], meta: dict) -> None:
     """Write ``rows`` to out/results.csv (columns ``fields``), ``meta`` + rows to results.json."""
+    from rzjax import atomic
+
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "results.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in fields})
-    with open(os.path.join(out, "results.json"), "w") as f:
-        json.dump({**meta, "rows": rows}, f, indent=1, default=float)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=fields)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k, "") for k in fields})
+    atomic.write_text(os.path.join(out, "results.csv"), buf.getvalue())
+    atomic.write_text(os.path.join(out, "results.json"),
+                      json.dumps({**meta, "rows": rows}, indent=1, default=float))

@@ -30,8 +30,11 @@ import time
 
 import numpy as np
 
+from rzjax import atomic
+
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchutil import write_results  # noqa: E402
+from learning_compare import ORACLE_NOTE, compare_markdown, plot_comparison  # noqa: E402
 
 THRESHOLDS = (0.5, 0.8, 0.9)
 # exclusive: one process on the card; shared: several on one card; cpu: the CPU lane
@@ -123,9 +126,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
         record["compile_s"], record["wall_s"] = compile_s, time.time() - t0
         for row, t in zip(record["rows"], train_s, strict=True):
             row["train_s"] = float(t)
-        with open(path + ".tmp", "w") as f:
-            json.dump(record, f, default=float)
-        os.replace(path + ".tmp", path)
+        atomic.write_text(path, json.dumps(record, default=float))
 
     class Writer(Callback):
         def on_start(self, run):
@@ -220,45 +221,6 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def compare_markdown(rows: list[dict]) -> str:
-    """Dense vs dense + Reward-Zero per (task, variant): steps and seconds to 50 % / 80 %."""
-    by = {(r["task"], r["variant"], r["reward"]): r for r in rows}
-    head = "| task | variant | seeds | metric | dense | dense + Reward-Zero | ratio (RZ / dense) |"
-    lines = [head, "|" + "---|" * 7]
-    for (task, variant, reward), dense in by.items():
-        zero = by.get((task, variant, "dense+zero"))
-        if reward != "dense" or zero is None:
-            continue
-        seeds = f"{dense['seeds']} / {zero['seeds']}"
-        if dense["timing"] == zero["timing"] == "cpu":
-            variant += " (CPU seconds, one core per run)"
-        elif not dense["timing"] == zero["timing"] == "exclusive":
-            variant += " (shared card: seconds not comparable)"
-        metrics = [("final success_once", "success_once", 3)]
-        for t in (50, 80):
-            metrics += [(f"env steps to {t} %", f"steps_to_{t}", 0),
-                        (f"train s to {t} %", f"train_s_to_{t}", 1)]
-        for label, key, digits in metrics:
-            d, z = float(dense[key]), float(zero[key])
-            ratio = z / d if np.isfinite(d) and np.isfinite(z) and d > 0 else float("nan")
-            if key.startswith("steps"):
-                dv, zv = (_fmt(v / 1e6, 2) + ("M" if np.isfinite(v) else "") for v in (d, z))
-            else:
-                dv, zv = _fmt(d, digits), _fmt(z, digits)
-            if key.startswith(("steps", "train")):
-                t = key.rsplit("_", 1)[1]
-                dv += f" ({_reached(dense, int(t))})"
-                zv += f" ({_reached(zero, int(t))})"
-            lines.append(f"| {task} | {variant} | {seeds} | {label} | {dv} | {zv} | "
-                         f"{_fmt(ratio, 2)} |")
-    return "\n".join(lines) + "\n" if len(lines) > 2 else ""
-
-
-def _reached(row: dict, t: int) -> str:
-    """'k/n seeds' that reached t % (the step columns average over those seeds only)."""
-    return row.get(f"reached_{t}", "?")
-
-
 def plot_task(task: str, groups: dict[str, list[dict]], path: str) -> str:
     """success_once vs env steps and vs training time, mean +- std band per group."""
     from matplotlib.figure import Figure
@@ -286,7 +248,8 @@ def plot_task(task: str, groups: dict[str, list[dict]], path: str) -> str:
     axes[0].legend(fontsize=7)
     card = next(iter(groups.values()))[0]["card"]
     fig.suptitle(f"{task}: PPO success (mean ± std over seeds; {card})")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    with atomic.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     return path
 
 
@@ -303,15 +266,22 @@ def summarize(out: str) -> list[dict]:
         groups.setdefault((r["task"], r["variant"], r["reward"]), []).append(r)
     rows = [summarize_group(g) for g in groups.values()]
     write_results(out, FIELDS, rows, {"thresholds": THRESHOLDS})
-    with open(os.path.join(out, "table.md"), "w") as f:
-        f.write(markdown(rows))
+    table = markdown(rows)
+    if any(str(r.get("reward_model", "")).startswith("oracle") for r in rows):
+        table += "\n" + ORACLE_NOTE + "\n"
+    atomic.write_text(os.path.join(out, "table.md"), table)
     for task in sorted({k[0] for k in groups}):
         plot_task(task, {f"{v} {rw}": g for (t, v, rw), g in groups.items() if t == task},
                   os.path.join(out, f"{task}_curves.png"))
-    comparison = compare_markdown(rows)
+    comparison = compare_markdown(groups)
     if comparison:
-        with open(os.path.join(out, "reward_zero.md"), "w") as f:
-            f.write(comparison)
+        atomic.write_text(os.path.join(out, "reward_zero.md"), comparison)
+        for (task, variant, reward), dense in groups.items():
+            zero = groups.get((task, variant, "dense+zero"))
+            if reward == "dense" and zero:
+                suffix = "" if variant == "default" else f"_{variant}"
+                plot_comparison(task, variant, dense, zero,
+                                os.path.join(out, f"reward_zero_{task}{suffix}.png"))
     print(markdown(rows) + comparison)
     return rows
 

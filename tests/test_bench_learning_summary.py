@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ BENCH = os.path.join(os.path.dirname(__file__), "..", "bench", "learning.py")
 
 @pytest.fixture(scope="module")
 def learning():
+    sys.path.insert(0, os.path.dirname(BENCH))
     spec = importlib.util.spec_from_file_location("bench_learning", BENCH)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -38,27 +40,43 @@ def _write(out, runs):
             json.dump(r, f)
 
 
-def test_comparison_ratio_and_reached_counts(learning, tmp_path):
+def _line(text: str, label: str) -> list[str]:
+    line = next(ln for ln in text.splitlines() if ln.startswith(f"| {label} |"))
+    return [c.strip() for c in line.strip(" |").split("|")]
+
+
+def test_comparison_censors_unreached_seeds_and_judges_the_spread(learning, tmp_path):
     dense = [0.0, 0.2, 0.6, 0.85, 0.9]      # 50 % at 200k steps, 80 % at 300k
     faster = [0.0, 0.6, 0.9, 0.95, 0.95]    # 50 % at 100k steps, 80 % at 200k
-    never = [0.0, 0.1, 0.3, 0.4, 0.45]      # never 50 %
+    never = [0.0, 0.1, 0.3, 0.4, 0.45]      # never 50 %: censored at its last step, 400k
     out = str(tmp_path)
     _write(out, [_run("dense", 0, dense, 2.0), _run("dense", 1, never, 2.0),
                  _run("dense+zero", 0, faster, 3.0), _run("dense+zero", 1, faster, 3.0)])
     rows = learning.summarize(out)
     by = {r["reward"]: r for r in rows}
     assert by["dense"]["reached_50"] == "1/2" and by["dense+zero"]["reached_50"] == "2/2"
-    assert by["dense"]["steps_to_50"] == pytest.approx(200_000)
-    assert by["dense+zero"]["steps_to_80"] == pytest.approx(200_000)
     text = (tmp_path / "reward_zero.md").read_text()
-    line50 = next(ln for ln in text.splitlines() if "env steps to 50 %" in ln)
-    # RZ reaches 50 % in half the steps of dense (100k vs 200k)
-    assert line50.rstrip(" |").endswith("0.50"), line50
-    assert "(1/2)" in line50 and "(2/2)" in line50
-    line_s = next(ln for ln in text.splitlines() if "train s to 80 %" in ln)
-    # dense: 3 evals x 2 s = 6 s; RZ: 2 evals x 3 s = 6 s -> ratio 1.00
-    assert line_s.rstrip(" |").endswith("1.00"), line_s
-    assert "shared card" not in text
+    cells = _line(text, "env steps to 50 % success_once")
+    assert cells[1] == "≥ 0.30M ± 0.10M (1/2)" and cells[2] == "0.10M ± 0.00M (2/2)"
+    assert cells[3] == "0.33 (censored)" and cells[4] == "yes"
+    assert cells[5] == "0.20M, –(≥0.40M)" and cells[6] == "0.10M, 0.10M"
+    cells = _line(text, "final success_once")
+    assert cells[1] == "0.675 ± 0.225" and cells[2] == "0.950 ± 0.000" and cells[4] == "yes"
+    # dense: 80 % after 3 evals x 2 s = 6 s, the other seed censored at 8 s; RZ: 2 x 3 s = 6 s
+    cells = _line(text, "training s to 80 %")
+    assert cells[1].startswith("≥ 7 s") and cells[3] == "0.86 (censored)"
+    assert "oracle potential is the task's ground-truth progress" in text
+    assert (tmp_path / "reward_zero_push_cube.png").stat().st_size > 1000
+
+
+def test_spread_verdict_is_no_when_the_seeds_overlap(learning, tmp_path):
+    a = [0.0, 0.6, 0.9]   # 50 % at 100k
+    b = [0.0, 0.1, 0.7]   # 50 % at 200k
+    _write(str(tmp_path), [_run("dense", 0, a, 1.0), _run("dense", 1, b, 1.0),
+                           _run("dense+zero", 0, b, 1.0), _run("dense+zero", 1, a, 1.0)])
+    learning.summarize(str(tmp_path))
+    cells = _line((tmp_path / "reward_zero.md").read_text(), "env steps to 50 % success_once")
+    assert cells[3] == "1.00" and cells[4] == "no"
 
 
 def test_comparison_marks_shared_timings_and_needs_both_rewards(learning, tmp_path):
@@ -66,7 +84,7 @@ def test_comparison_marks_shared_timings_and_needs_both_rewards(learning, tmp_pa
     _write(out, [_run("dense", 0, [0.0, 0.9], 1.0, "shared"),
                  _run("dense+zero", 0, [0.0, 0.9], 1.0, "shared")])
     learning.summarize(out)
-    assert "shared card: seconds not comparable" in (tmp_path / "a" / "reward_zero.md").read_text()
+    assert "training s, shared card to 50 %" in (tmp_path / "a" / "reward_zero.md").read_text()
     only_dense = str(tmp_path / "b")
     _write(only_dense, [_run("dense", 0, [0.0, 0.9], 1.0)])
     learning.summarize(only_dense)
