@@ -10,7 +10,9 @@ rebuilds the summary (``results.csv``, ``table.md``, ``reward_zero.md``, curves)
 finished run.
 
 Started again, the lane skips every run whose JSON is complete and redoes (from the start) a run
-that was cut off, so a plan spreads over several sittings without losing a finished run. It
+that was cut off, so a plan spreads over several sittings without losing a finished run. The
+plan files are read again after each finished run: lines added (or reordered) while the lane
+runs are picked up there. It
 prints what it will run, what it skips, and an estimate of the time left (from the env-steps/s
 of the runs already in ``<out>``, else ``--sps``). Rows are labelled ``card=cpu`` and
 ``timing=cpu``: their seconds are seconds of one CPU core, not GPU throughput; their
@@ -173,8 +175,13 @@ def launch(run: Run, out: str, python: str) -> subprocess.Popen:
 
 
 def schedule(runs: list[Run], out: str, jobs: int, python: str,
-             on_finish=None) -> dict[str, int]:
-    """Run ``runs``, ``jobs`` at a time; return each run's exit code."""
+             on_finish=None, refresh=None) -> dict[str, int]:
+    """Run ``runs``, ``jobs`` at a time; return each run's exit code.
+
+    ``refresh()``, called after each finished run, gives the plan's runs again (plan files
+    edited while the lane runs take effect then); runs that are complete, running or already
+    tried in this call are left out.
+    """
     pending, active, codes = list(runs), {}, {}
     try:
         while pending or active:
@@ -193,6 +200,9 @@ def schedule(runs: list[Run], out: str, jobs: int, python: str,
                 print(f"[lane] {'done' if ok else 'FAILED'} {name} in {_hms(time.time() - t0)}"
                       + ("" if ok else f" (exit {proc.returncode}, see logs/{name}.log)"),
                       flush=True)
+                if refresh:
+                    pending = [r for r in refresh() if r.name not in active
+                               and r.name not in codes and run_state(out, r.name) != "done"]
                 if on_finish:
                     on_finish(run, ok, pending, active)
     finally:
@@ -247,7 +257,14 @@ def main(argv: list[str] | None = None) -> int:
               f"{_hms(estimate_s(left, args.jobs, sps, overhead, args.default_steps))}",
               flush=True)
 
-    codes = schedule(todo, args.out, args.jobs, sys.executable, on_finish)
+    def refresh():
+        try:
+            return expand([line for plan in args.plans for line in parse_plan(plan)])
+        except (OSError, ValueError) as e:
+            print(f"[lane] plan not re-read ({e}); keeping the runs it had", flush=True)
+            return runs
+
+    codes = schedule(todo, args.out, args.jobs, sys.executable, on_finish, refresh)
     failed = [n for n, c in codes.items() if c != 0 or run_state(args.out, n) != "done"]
     if failed:
         print(f"[lane] {len(failed)} run(s) failed: {', '.join(failed)}", file=sys.stderr)

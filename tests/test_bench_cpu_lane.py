@@ -110,3 +110,20 @@ def test_lane_skips_finished_runs_and_redoes_a_cut_off_one(lane, tmp_path, capsy
     assert after[names[0]] == first[names[0]] and after[names[1]] != first[names[1]]
     with open(cut) as f:
         assert json.load(f)["complete"]
+
+
+def test_plan_lines_added_while_the_lane_runs_are_picked_up(lane, tmp_path, monkeypatch):
+    out = str(tmp_path)
+    os.makedirs(os.path.join(out, "runs"))
+
+    def fake_launch(run, out_dir, python):  # a "run" that completes at once
+        path = os.path.join(out_dir, "runs", run.name + ".json")
+        code = f"import json; json.dump({{'complete': True}}, open({path!r}, 'w'))"
+        return lane.subprocess.Popen([sys.executable, "-c", code])
+
+    monkeypatch.setattr(lane, "launch", fake_launch)
+    first, added = lane.Run("a", "l", (), 1), lane.Run("b", "l", (), 1)
+    # the lane started with one run; by the time it finished, the plan had a second line
+    codes = lane.schedule([first], out, 1, sys.executable, refresh=lambda: [first, added])
+    assert codes == {"a": 0, "b": 0}
+    assert lane.run_state(out, "b") == "done"
