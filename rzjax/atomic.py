@@ -10,13 +10,15 @@ a temp file.
 from __future__ import annotations
 
 import contextlib
+import csv
+import io
 import json
 import os
 import tempfile
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["atomic_path", "write_bytes", "write_json", "write_text"]
+__all__ = ["atomic_path", "csv_writer", "write_bytes", "write_json", "write_text"]
 
 
 def _umask_mode() -> int:
@@ -61,6 +63,15 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8, newlines as given) to ``path`` atomically."""
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as f:
         f.write(text)
+
+
+@contextlib.contextmanager
+def csv_writer(path: str | os.PathLike) -> Iterator[Any]:
+    """A ``csv.writer`` whose rows reach ``path`` atomically when the block ends (an exception
+    in the block writes nothing)."""
+    buf = io.StringIO()
+    yield csv.writer(buf)
+    write_text(path, buf.getvalue())
 
 
 def write_json(path: str | os.PathLike, obj: Any, indent: int | None = 2) -> None:

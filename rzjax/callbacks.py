@@ -1,8 +1,10 @@
 """The callbacks ``python -m rzjax.train`` attaches to ``train``: run folder, checkpoints, bar.
 
 ``RunFolder`` writes metadata.json, metrics.csv, TensorBoard, final.json and the plots of one
-run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders); ``ProgressBar`` shows a
-tqdm bar with the latest success rate. Each works alone, so a notebook can pick any of them.
+run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders, each renamed into place
+when whole); ``ProgressBar`` shows a tqdm bar with the latest success rate. Each works alone, so
+a notebook can pick any of them. metadata.json and final.json record ``trained_steps`` /
+``steps``: the env steps Brax really trained, ``num_timesteps`` rounded up to whole epochs.
 """
 
 from __future__ import annotations
@@ -52,14 +54,16 @@ class RunFolder(Callback):
         from rzjax.logging_utils import RunLogger
 
         self.tag = run.tag
-        meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None}
+        meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None,
+                "trained_steps": run.end_step}
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
                             "num_timesteps": meta["ppo"]["num_timesteps"],
+                            "trained_steps": run.end_step,
                             "code_version": meta["code_version"], "date": time.strftime("%F %T")})
             meta = {**self.start.metadata, "resumes": resumes,
-                    "resumed_from": self.start.checkpoint}
+                    "resumed_from": self.start.checkpoint, "trained_steps": run.end_step}
         self.metadata = meta
         os.makedirs(self.out_dir, exist_ok=True)
         atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
@@ -72,15 +76,22 @@ class RunFolder(Callback):
         self.logger.log(int(row["step"]), {k: v for k, v in row.items() if k != "step"})
 
     def on_end(self, result: TrainResult) -> None:
-        """Write final.json and the run's plots; close TensorBoard."""
+        """Write final.json and the run's plots; close TensorBoard; release the folder."""
         from rzjax import plots
 
         meta = self.metadata
+        trained = int(result.final_eval.get("steps", meta.get("trained_steps") or 0))
+        if trained != meta.get("trained_steps"):  # the record states what happened
+            self.metadata = meta = {**meta, "trained_steps": trained}
+            atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
-                 "reward": meta["reward"], "seed": meta["seed"]}
+                 "reward": meta["reward"], "seed": meta["seed"],
+                 "num_timesteps": meta["ppo"]["num_timesteps"]}
         atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()
+        if self.start.claim is not None:
+            self.start.claim.release()
 
 
 class Checkpointer(Callback):
@@ -101,11 +112,16 @@ class Checkpointer(Callback):
             network_factory=run.network_factory)
 
     def on_params(self, step: int, params: Any) -> None:
-        """Save the parameters of ``step``."""
-        from brax.training import checkpoint as brax_ckpt
+        """Save the parameters of ``step`` (whole or not at all; a failure says what is kept)."""
+        from rzjax.run_folder import CheckpointWriteError, save_checkpoint
 
-        brax_ckpt.save(self.ckpt_dir, step, params, self._config)
-        self.last = os.path.join(self.ckpt_dir, f"{step:012d}")
+        try:
+            self.last = save_checkpoint(self.ckpt_dir, step, params, self._config)
+        except CheckpointWriteError as e:
+            kept = f"the newest checkpoint is {self.last}" if self.last else \
+                "no checkpoint of this run was written"
+            raise CheckpointWriteError(f"{e}; the metrics rows up to step {step} are on disk and "
+                                       f"{kept}: free space, then resume the run") from e
 
 
 class ProgressBar(Callback):
@@ -122,7 +138,8 @@ class ProgressBar(Callback):
         from tqdm import tqdm
 
         self.tag, self.last = run.tag, run.start_step
-        self.bar = tqdm(total=run.config.ppo.num_timesteps, initial=self.last, desc=self.tag,
+        total = run.end_step or run.config.ppo.num_timesteps
+        self.bar = tqdm(total=total, initial=self.last, desc=self.tag,
                         unit="step", unit_scale=True, file=sys.stdout)
 
     def on_eval(self, row: dict[str, float]) -> None:

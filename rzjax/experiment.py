@@ -11,6 +11,7 @@ import dataclasses
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from rzjax import validate
 from rzjax.clip.config import model_names
 from rzjax.ppo_config import PPOConfig
 from rzjax.registry import ppo_config
@@ -20,6 +21,8 @@ if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package i
     from rzjax.reward.config import RewardZeroConfig
 
 REWARD_MODES = ("dense", "zero", "dense+zero")
+# Seeds are PRNG keys and name run folders: non-negative, at most int32's maximum.
+MAX_SEED = 2**31 - 1
 
 __all__ = ["REWARD_MODES", "Callback", "ExperimentConfig", "RunInfo", "TrainResult",
            "experiment"]
@@ -62,25 +65,19 @@ class ExperimentConfig:
     max_devices: int | None = None
 
     def __post_init__(self):
-        if self.ppo is None:  # the task's own tuned settings, never another task's
-            try:
-                tuned = ppo_config(self.task)
-            except ValueError as e:
-                raise ValueError(f"{e}; pass ppo=PPOConfig(...) for a task without tuned "
-                                 "PPO settings") from None
-            object.__setattr__(self, "ppo", tuned)
-        elif not isinstance(self.ppo, PPOConfig):
-            raise TypeError(f"ppo must be a PPOConfig or None, got {self.ppo!r}")
-        if self.clip not in model_names():
-            raise ValueError(f"clip={self.clip!r} is not one of {', '.join(model_names())}")
         from rzjax.reward.config import RewardZeroConfig
 
-        if self.reward is not None and not isinstance(self.reward, RewardZeroConfig):
-            raise TypeError(f"reward must be a RewardZeroConfig or None, got {self.reward!r}")
-        if isinstance(self.goal, str):
-            raise TypeError("goal must be a tuple of sentences, e.g. goal=('The cube is ...',)")
-        if self.final_eval_envs < 1:
-            raise ValueError(f"final_eval_envs={self.final_eval_envs} must be >= 1")
+        if self.ppo is None and isinstance(self.task, str):
+            try:  # the task's own tuned settings, never another task's
+                tuned = ppo_config(self.task)
+            except ValueError as e:
+                raise validate.ConfigError(f"{e}; pass ppo=PPOConfig(...) for a task without "
+                                           "tuned PPO settings") from None
+            object.__setattr__(self, "ppo", tuned)
+        validate.check_fields(self, RULES, namespace={"RewardZeroConfig": RewardZeroConfig})
+        names = [name for name, _ in self.task_overrides]
+        if len(set(names)) != len(names):
+            validate.fail(self, "task_overrides", "must name each field once")
 
     @property
     def reward_mode(self) -> str:
@@ -120,6 +117,19 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
         final_eval_envs=final_eval_envs, train_metrics=train_metrics, evaluate=evaluate)
 
 
+# What every field allows beyond its type (rzjax.validate; tests keep the table complete).
+RULES = {
+    "task": validate.Rule("a non-empty name", lambda v: bool(v.strip())),
+    "clip": validate.one_of(model_names()),
+    "goal": validate.each(validate.SENTENCE),
+    "seed": validate.between(0, MAX_SEED),
+    "task_overrides": validate.Rule(
+        "(field name, value) pairs", lambda v: all(isinstance(n, str) and n for n, _ in v)),
+    "final_eval_envs": validate.at_least(1),
+    "max_devices": validate.at_least(1),
+}
+
+
 class TrainResult(NamedTuple):
     """What ``train`` returns (Brax's ``ppo.train`` triple plus the final evaluation)."""
 
@@ -140,6 +150,9 @@ class RunInfo:
     episode_length: int
     start_step: int = 0  # the step training resumes from (0: a fresh run)
     restore: str | None = None  # the checkpoint it resumes from
+    # The env step training ends at: Brax trains whole epochs, so num_timesteps rounded up
+    # (``PPOConfig.trained_steps``); None: not known (a RunInfo built by hand).
+    end_step: int | None = None
 
     @property
     def tag(self) -> str:

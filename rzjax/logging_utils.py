@@ -1,4 +1,8 @@
-"""Run logging: metrics.csv (rewritten atomically as columns appear) and TensorBoard."""
+"""Run logging: metrics.csv (rewritten atomically as columns appear) and TensorBoard.
+
+TensorBoard's event files are the one exception to atomic writes: tensorboardX appends to them
+as training runs (its own record format, which TensorBoard reads up to a cut-off last record).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ import math
 import os
 from typing import Any
 
+from rzjax.errors import UserError
 from rzjax.run_folder import atomic_write
 
 
@@ -38,12 +43,18 @@ class RunLogger:
                 row[k] = float(v)
             except (TypeError, ValueError):
                 continue
+        kept = int(self.rows[-1]["step"]) if self.rows else None
         self.rows.append(row)
         for k, v in row.items():
             if k != "step" and math.isfinite(v):
                 self._tb.add_scalar(k, v, int(step))
         self._tb.flush()
-        self._write_csv()
+        try:
+            self._write_csv()
+        except OSError as e:  # a full disk: the file on disk is the previous, whole one
+            upto = f"its rows up to step {kept}" if kept is not None else "no rows yet"
+            raise UserError(f"cannot write {self.csv_path} ({e.strerror or e}); it keeps {upto}: "
+                            "free space, then resume the run") from e
         return row
 
     def _write_csv(self):

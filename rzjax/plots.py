@@ -1,4 +1,8 @@
-"""PNG plots: learning curves, training dynamics, and dense vs dense+zero comparisons."""
+"""PNG plots: learning curves, training dynamics, and dense vs dense+zero comparisons.
+
+Every figure is saved atomically (``rzjax.atomic``): a link planted under a plot's name is
+replaced, never written through.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,8 @@ import os
 from collections.abc import Sequence
 
 import numpy as np
+
+from rzjax.atomic import atomic_path
 
 CURVE_KEYS = ("eval/success_once", "eval/success_at_end", "eval/return")
 # Brax PPO loss-side metrics (losses.py) and their rollout-side companions.
@@ -71,7 +77,8 @@ def plot_run(rows: Sequence[dict], out_dir: str, title: str) -> list[str]:
         fig.suptitle(title, fontsize=10)
         fig.tight_layout()
         path = os.path.join(out_dir, fname)
-        fig.savefig(path, dpi=100)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=100, format="png")
         plt.close(fig)
         paths.append(path)
     return paths
@@ -117,6 +124,7 @@ def plot_compare(groups: dict[str, Sequence[Sequence[dict]]], path: str, title: 
         axes.flat[0].legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100, format=os.path.splitext(path)[1][1:] or "png")
     plt.close(fig)
     return path

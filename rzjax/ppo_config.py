@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from collections.abc import Callable
+
+from rzjax import validate
 
 ACTIVATIONS = ("swish", "tanh", "relu", "elu")
 DISTRIBUTIONS = ("tanh_normal", "normal")
@@ -78,33 +79,52 @@ class PPOConfig:
                           init_noise_std=self.init_noise_std)
         return functools.partial(ppo_networks.make_ppo_networks, **kwargs)
 
-    def validate(self, device_count: int = 1) -> None:
-        """Raise ValueError naming the problem if Brax would reject these settings."""
-        for name, value, valid in (("activation", self.activation, ACTIVATIONS),
-                                   ("distribution", self.distribution, DISTRIBUTIONS),
-                                   ("noise_std_type", self.noise_std_type, NOISE_STD_TYPES)):
-            if value not in valid:
-                raise ValueError(f"{name}={value!r} is not one of {', '.join(valid)}")
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ValueError(f"{f.name}={v} must be a finite number")
-        if self.num_resets_per_eval < 0:
-            raise ValueError(f"num_resets_per_eval={self.num_resets_per_eval} must be >= 0")
+    def __post_init__(self):
+        validate.check_fields(self, RULES)
         bs, mb, n = self.resolved_batch_size, self.num_minibatches, self.num_envs
-        if min(n, mb, bs, self.unroll_length, self.num_updates_per_batch) < 1:
-            raise ValueError("num_envs, num_minibatches, batch_size, unroll_length and "
-                             "num_updates_per_batch must all be >= 1")
         if (bs * mb) % n:
-            raise ValueError(
+            validate.fail(
+                self, "num_envs",
                 f"batch_size*num_minibatches = {bs}*{mb} = {bs * mb} must be a multiple of "
                 f"num_envs = {n} (Brax collects whole rollouts of all envs); pick num_envs as a "
-                f"multiple of num_minibatches, or set batch_size / num_minibatches"
-            )
-        if n % device_count:
-            raise ValueError(f"num_envs = {n} must be divisible by the {device_count} devices")
-        if self.num_evals < 2:
-            raise ValueError(f"num_evals = {self.num_evals} must be >= 2 (initial + >= 1 epoch)")
+                f"multiple of num_minibatches, or set batch_size / num_minibatches")
+
+    def validate(self, device_count: int = 1) -> None:
+        """Raise ValueError naming the problem if Brax would reject these settings on
+        ``device_count`` devices (every other check runs when the config is built)."""
+        if self.num_envs % device_count:
+            validate.fail(self, "num_envs",
+                          f"must be divisible by the {device_count} devices")
+
+    def trained_steps(self, start: int = 0) -> int:
+        """The env step Brax's ``ppo.train`` really ends at, going from ``start`` to
+        ``num_timesteps``: it trains whole epochs, so it rounds the remaining steps up to
+        ``epochs * k * steps_per_epoch_unit`` (``epoch_steps``)."""
+        remaining = max(self.num_timesteps - start, 0)
+        epochs, unit = self._epochs_and_unit()
+        per_epoch = -(-remaining // (epochs * unit))  # Brax's np.ceil, in integers
+        return start + epochs * per_epoch * unit
+
+    def epoch_steps(self, start: int = 0) -> int:
+        """Env steps of one of Brax's epochs (evaluation to evaluation) from ``start``."""
+        epochs, _ = self._epochs_and_unit()
+        return (self.trained_steps(start) - start) // epochs
+
+    def rounding_note(self, start: int = 0) -> str | None:
+        """One line saying how Brax rounds the steps from ``start`` up, or None if it does not."""
+        end = self.trained_steps(start)
+        if end == self.num_timesteps:
+            return None
+        epochs, _ = self._epochs_and_unit()
+        return (f"Brax trains whole epochs: num_timesteps {self.num_timesteps} becomes {end} "
+                f"({epochs} epochs of {self.epoch_steps(start)} env steps"
+                f"{f' from step {start}' if start else ''}); the records state {end}")
+
+    def _epochs_and_unit(self) -> tuple[int, int]:
+        # brax/training/agents/ppo/train.py: num_evals_after_init epochs, each of
+        # ceil(steps / (epochs * env_step_per_training_step * resets)) training steps
+        return max(self.num_evals - 1, 1), \
+            self.env_steps_per_update * max(self.num_resets_per_eval, 1)
 
     def brax_kwargs(self) -> dict:
         """The ``ppo.train`` keyword arguments (no env, wrappers or callbacks)."""
@@ -122,3 +142,30 @@ class PPOConfig:
             bootstrap_on_timeout=self.bootstrap_on_timeout,
         )
 
+
+# What every field allows beyond its type (rzjax.validate; tests keep the table complete).
+RULES = {
+    "num_timesteps": validate.at_least(1),
+    "num_envs": validate.at_least(1),
+    "unroll_length": validate.at_least(1),
+    "num_minibatches": validate.at_least(1),
+    "num_updates_per_batch": validate.at_least(1),
+    "batch_size": validate.at_least(1),
+    "discounting": validate.between(0, 1),
+    "gae_lambda": validate.between(0, 1),
+    "learning_rate": validate.above(0),
+    "entropy_cost": validate.at_least(0),
+    "clipping_epsilon": validate.above(0),
+    "max_grad_norm": validate.above(0),
+    "vf_loss_coefficient": validate.at_least(0),
+    "reward_scaling": validate.above(0),
+    "num_evals": validate.at_least(2),  # the initial evaluation + at least one epoch
+    "num_eval_envs": validate.at_least(1),
+    "policy_hidden": validate.each(validate.at_least(1)),
+    "value_hidden": validate.each(validate.at_least(1)),
+    "num_resets_per_eval": validate.at_least(0),
+    "distribution": validate.one_of(DISTRIBUTIONS),
+    "noise_std_type": validate.one_of(NOISE_STD_TYPES),
+    "init_noise_std": validate.above(0),
+    "activation": validate.one_of(ACTIVATIONS),
+}

@@ -5,10 +5,14 @@ Layout: ``metadata.json`` (config, goal sentences, code version, resume history)
 (Brax checkpoints), ``final.json`` and plots. Every file is written atomically (temp file +
 rename), so a cut mid-write leaves the previous version, never half a file.
 
-``prepare`` decides how a run starts: a fresh folder; an existing run only with ``resume``
+``prepare`` first claims the folder for this process (``rzjax.claim``: one run per folder,
+even when two start at the same instant), then decides how the run starts: a fresh folder; an
+existing run only with ``resume``
 (same config, from its newest *complete and loadable* checkpoint, metrics cut back to that
-step) or ``overwrite`` (the folder is cleared first). Checkpoint completeness uses orbax's own
-commit marker (``commit_success.txt``) plus Brax's ``config.json``, which it writes last.
+step) or ``overwrite`` (the folder is cleared first). A checkpoint is written into a hidden
+staging folder and renamed into place when whole (``save_checkpoint``); completeness is still
+checked with orbax's commit marker (``commit_success.txt``) plus Brax's ``config.json``, for
+folders written by other code.
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import subprocess
 import tempfile
 from typing import Any, NamedTuple
 
-from rzjax import atomic
+from rzjax import atomic, noise
+from rzjax import claim as claim_mod
+from rzjax.claim import Claim
 from rzjax.errors import UserError
 
 RUN_FILES = ("metadata.json", "metrics.csv", "checkpoints", "final.json")
@@ -28,12 +34,17 @@ CHECKPOINT_MARKERS = ("commit_success.txt", "_METADATA", "config.json")
 # Config fields that may change on resume (the budget and the evaluation schedule).
 RESUMABLE_CHANGES = {"num_timesteps", "num_evals"}
 
-__all__ = ["PYTHON_NAMES", "OptionNames", "RunExistsError", "ResumePoint", "atomic_write",
-           "checkpoint_complete", "code_version", "newest_good_checkpoint", "prepare"]
+__all__ = ["PYTHON_NAMES", "CheckpointWriteError", "OptionNames", "ResumePoint",
+           "RunExistsError", "atomic_write", "checkpoint_complete", "code_version",
+           "newest_good_checkpoint", "prepare", "remove", "save_checkpoint"]
 
 
 class RunExistsError(UserError):
     """The output folder already holds another run."""
+
+
+class CheckpointWriteError(UserError):
+    """A checkpoint could not be written (a full disk); the earlier ones are kept."""
 
 
 class OptionNames(NamedTuple):
@@ -54,6 +65,7 @@ class ResumePoint(NamedTuple):
     step: int
     rows: list[dict[str, float]]
     metadata: dict[str, Any] | None  # the recorded metadata of the resumed run
+    claim: Claim | None = None  # this process's claim on the folder (``rzjax.claim``)
 
 
 def atomic_write(path: str, text: str) -> None:
@@ -102,7 +114,8 @@ def newest_good_checkpoint(ckpt_dir: str, log=print) -> tuple[str | None, int]:
             log(f"skipping checkpoint {path}: incomplete (no commit marker or config.json)")
             continue
         try:
-            brax_ckpt.load(path)
+            with noise.contained():  # orbax prints pages for a damaged file; one line here
+                brax_ckpt.load(path)
         except Exception as e:  # orbax raises many types for damaged files
             log(f"skipping checkpoint {path}: it does not load ({type(e).__name__})")
             continue
@@ -124,55 +137,102 @@ def config_differences(recorded: dict[str, Any], new: dict[str, Any]) -> list[st
 
 
 def _holds_run(out_dir: str) -> bool:
-    return os.path.isdir(out_dir) and any(os.path.exists(os.path.join(out_dir, f))
+    return os.path.isdir(out_dir) and any(os.path.lexists(os.path.join(out_dir, f))
                                           for f in RUN_FILES)
 
 
-def _check_writable(out_dir: str, names: OptionNames) -> None:
+def _claim(out_dir: str, names: OptionNames) -> Claim:
+    """The folder, made if missing and claimed: its claim file is the first thing written."""
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise UserError(f"{names.out} {out_dir} is a file, not a folder; pick a folder path")
     try:
-        os.makedirs(out_dir, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out_dir, prefix=".write-test-"):
-            pass
+        return claim_mod.claim(out_dir)
     except OSError as e:
         raise UserError(f"cannot write the run folder {out_dir} ({e.strerror or e}); "
                         f"pick a writable {names.out}") from e
 
 
+def _clear(out_dir: str) -> None:
+    """Remove everything in ``out_dir`` but the claim (which the caller holds)."""
+    for name in os.listdir(out_dir):
+        if name != claim_mod.CLAIM_FILE:
+            remove(os.path.join(out_dir, name))
+
+
+def remove(path: str) -> None:
+    """Remove a file, a link (never what it points to) or a folder tree, if there."""
+    if os.path.islink(path) or os.path.isfile(path):
+        os.remove(path)
+    elif os.path.isdir(path):
+        shutil.rmtree(path)
+
+
+def _read_record(meta_path: str, names: OptionNames) -> dict[str, Any]:
+    """The recorded metadata of a run, checked for the shape ``prepare`` and resume read."""
+    fix = f"pass {names.overwrite} to start this run folder afresh"
+    try:
+        with open(meta_path) as f:
+            recorded = json.load(f)
+    except (OSError, ValueError) as e:  # JSONDecodeError and bad UTF-8 are ValueErrors
+        raise UserError(f"cannot resume: {meta_path} is unreadable ({e}); {fix}") from e
+    shapes = {"ppo": dict, "reward_zero": (dict, type(None)), "task_overrides": dict,
+              "goal": list, "resumes": list}
+    if not isinstance(recorded, dict):
+        problem = f"it holds a JSON {type(recorded).__name__}, not an object"
+    else:
+        wrong = [k for k, t in shapes.items() if k in recorded and not isinstance(recorded[k], t)]
+        missing = [k for k in ("task", "ppo") if k not in recorded]
+        problem = (f"fields {wrong} have the wrong type" if wrong else
+                   f"it has no {missing}" if missing else "")
+    if problem:
+        raise UserError(f"cannot resume: {meta_path} is not an rzjax run record ({problem}); "
+                        f"{fix}")
+    return recorded
+
+
 def prepare(out_dir: str, metadata: dict[str, Any], *, resume: bool, overwrite: bool,
             log=print, names: OptionNames = PYTHON_NAMES) -> ResumePoint:
-    """Validate ``out_dir`` for a run described by ``metadata``; the ``ResumePoint`` to use.
+    """Claim ``out_dir`` for a run described by ``metadata``; the ``ResumePoint`` to use.
 
-    Messages name the fixes as ``names`` spells them (Python's keywords by default).
+    The folder is claimed (``rzjax.claim``) before anything is written there, so a second run
+    into it is refused while this one lives; the claim rides on ``ResumePoint.claim`` and is
+    released when the run ends (``RunFolder.on_end``) or the process exits. Messages name the
+    fixes as ``names`` spells them (Python's keywords by default).
     """
-    from rzjax.logging_utils import read_csv
-
     out_dir = os.path.abspath(out_dir)
     if resume and overwrite:
         raise UserError(f"{names.resume} and {names.overwrite} contradict each other; pass one "
                         "of them")
+    held = _claim(out_dir, names)
+    if held.stale:
+        log(f"note: the last run in {out_dir} ({held.stale}) ended without releasing it")
+    try:
+        return _prepare_claimed(out_dir, metadata, resume, overwrite, log, names)._replace(
+            claim=held)
+    except BaseException:
+        held.release()
+        raise
+
+
+def _prepare_claimed(out_dir: str, metadata: dict[str, Any], resume: bool, overwrite: bool,
+                     log, names: OptionNames) -> ResumePoint:
+    from rzjax.logging_utils import read_csv
+
     if _holds_run(out_dir):
         if overwrite:
             log(f"{names.overwrite}: clearing the earlier run in {out_dir}")
-            shutil.rmtree(out_dir)
+            _clear(out_dir)
         elif not resume:
             raise RunExistsError(
                 f"{out_dir} already holds a run; pass {names.resume} to continue it or "
                 f"{names.overwrite} to replace it (or choose another {names.out})")
-    _check_writable(out_dir, names)
     if not resume:
         return ResumePoint(None, 0, [], None)
     meta_path = os.path.join(out_dir, "metadata.json")
     if not os.path.isfile(meta_path):
         log(f"{names.resume}: no earlier run in {out_dir}; starting a new run")
         return ResumePoint(None, 0, [], None)
-    try:
-        with open(meta_path) as f:
-            recorded = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise UserError(f"cannot resume: {meta_path} is unreadable ({e}); pass "
-                        f"{names.overwrite} to start this run folder afresh") from e
+    recorded = _read_record(meta_path, names)
     diff = config_differences(recorded, metadata)
     if diff:
         raise UserError(f"cannot resume {out_dir}: the run was recorded with other settings "
@@ -182,8 +242,50 @@ def prepare(out_dir: str, metadata: dict[str, Any], *, resume: bool, overwrite: 
     if path is None:
         log(f"{names.resume}: {out_dir} has no usable checkpoint yet; starting over from step 0")
         return ResumePoint(None, 0, [], recorded)
+    wanted = (metadata.get("ppo") or {}).get("num_timesteps")
+    if isinstance(wanted, int) and step >= wanted:
+        raise UserError(f"cannot resume {out_dir}: its newest checkpoint is at step {step}, "
+                        f"already past the {wanted} steps asked for; ask for more steps")
     csv_path = os.path.join(out_dir, "metrics.csv")
     rows = read_csv(csv_path) if os.path.isfile(csv_path) else []
     kept = [r for r in rows if r["step"] <= step]
     log(f"{names.resume}: continuing {out_dir} from step {step} ({path})")
     return ResumePoint(path, step, kept, recorded)
+
+
+def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
+    """Write Brax's checkpoint of ``step`` to ``ckpt_dir/<step:012d>`` whole or not at all.
+
+    Brax writes it into a hidden staging folder (orbax's noise contained, ``rzjax.noise``);
+    the finished folder is then renamed into place, replacing an older one of that step or a
+    link planted under its name (never followed). A failure (a full disk) removes the staging
+    folder and raises ``CheckpointWriteError``; the checkpoints already there stay as they were.
+    """
+    from brax.training import checkpoint as brax_ckpt
+
+    os.makedirs(ckpt_dir, exist_ok=True)
+    final = os.path.join(ckpt_dir, f"{step:012d}")
+    staging = tempfile.mkdtemp(prefix=f".staging-{step:012d}-", dir=ckpt_dir)
+    try:
+        with noise.contained():
+            brax_ckpt.save(staging, step, params, config)
+        remove(final)
+        os.replace(os.path.join(staging, f"{step:012d}"), final)
+    except Exception as e:  # orbax and tensorstore raise many types for a failed write
+        raise CheckpointWriteError(f"cannot write the checkpoint of step {step} to {ckpt_dir} "
+                                   f"({failure_reason(e)})") from e
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return final
+
+
+def failure_reason(e: BaseException) -> str:
+    """A short reason for a failed write: the OS's words when any part of the error has them."""
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror
+    text = " ".join(str(e).split())
+    for words in ("No space left on device", "Disk quota exceeded", "Permission denied",
+                  "Read-only file system"):
+        if words in text:
+            return words
+    return f"{type(e).__name__}: {text[:200]}"

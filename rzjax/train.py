@@ -71,6 +71,7 @@ class _EvalSchedule:
         self._eval: dict[str, Any] = {}  # eval/ metrics of the newest parameters
         self._episodes: dict[str, Any] = {}  # the newest training-episode metrics
         self._pending: tuple[int, Any] | None = None  # (step, params) saved after their row
+        self.last_step: int | None = None  # the newest env step Brax reported
 
     def policy_params_fn(self, step: int, make_policy, params) -> None:
         """Brax's ``policy_params_fn``: ``evaluate``."""
@@ -87,6 +88,7 @@ class _EvalSchedule:
         """Check and queue the new parameters, evaluate them; the initial row at step 0."""
         from rzjax.evaluate import make_evaluator, summarize
 
+        self.last_step = self.offset + step
         if not self.config.evaluate:
             if step > 0:
                 _check_finite(params, "policy/value parameters", self.offset + step)
@@ -181,7 +183,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     remaining = max(ppo.num_timesteps - offset, 0)
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
-                  start_step=offset, restore=restore_path)
+                  start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset))
     for cb in callbacks:
         cb.on_start(run)
 
@@ -198,7 +200,9 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     if config.evaluate:
         final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
         final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
-    final.update(wall_s=wall, steps=float(offset + remaining), eval_envs=config.final_eval_envs)
+    # the steps Brax trained (whole epochs: num_timesteps rounded up), as it reported them
+    trained = schedule.last_step if schedule.last_step is not None else run.end_step
+    final.update(wall_s=wall, steps=float(trained), eval_envs=config.final_eval_envs)
     result = TrainResult(make_policy, params, schedule.rows, final)
     for cb in callbacks:
         cb.on_end(result)

@@ -15,6 +15,7 @@ import sys
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from rzjax import validate
 from rzjax.cli import OneLineParser, run_main
 from rzjax.clip.config import model_names
 from rzjax.experiment import REWARD_MODES, ExperimentConfig
@@ -201,6 +202,9 @@ def _run(argv, progress) -> int:
     try:
         ppo, rz = configs_from_args(args, ppo_config)
         configs = experiment_configs(args, ppo, rz)
+        for flag, folder in (("--out", args.out), ("--compilation-cache", args.compilation_cache)):
+            if folder:
+                validate.writable_folder(folder, flag)
         import jax
 
         if args.distributed:
@@ -249,6 +253,9 @@ def _run(argv, progress) -> int:
                 else (None, 0)
             start = run_folder.ResumePoint(*ckpt, [], None)
         starts.append((out_dir, start))
+    for note in dict.fromkeys(ppo.rounding_note(s.step) for _, s in starts):
+        if note:  # e.g. --steps 40 with 3 evaluations of 40-step epochs: 80 steps
+            print(f"note: {note}", file=sys.stderr)
     results: dict[str, list] = {m: [] for m in modes_run}
     for config, (out_dir, start) in zip(configs, starts, strict=True):
         ckpt = cbs.Checkpointer(os.path.join(out_dir, "checkpoints"))

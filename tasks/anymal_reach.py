@@ -56,6 +56,7 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import anymal, anymal_reach_oracle, scene
 from rzjax.tasks.base import MjxTask, Oracle, TaskConfig, episode_done, nan_guard
 
@@ -91,14 +92,17 @@ class AnymalReachConfig(TaskConfig):
     contact_height: float = 0.005  # lowest-point height that counts as touching the ground
     reward_mode: str = "normalized_dense"
 
-    def __post_init__(self):
-        super().__post_init__()
-        if self.reward_mode not in REWARD_MODES:
-            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {self.reward_mode!r}")
-        for name in ("goal_x_range", "goal_y_range"):
-            lo, hi = getattr(self, name)
-            if not lo <= hi:
-                raise ValueError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
+    RULES = {
+        "solver_iterations": validate.at_least(1),
+        "ls_iterations": validate.at_least(1),
+        "action_scale": validate.above(0),
+        "goal_x_range": validate.ORDERED,
+        "goal_y_range": validate.ORDERED,
+        "goal_radius": validate.above(0),
+        "success_distance": validate.above(0),
+        "contact_height": validate.at_least(0),
+        "reward_mode": validate.one_of(REWARD_MODES),
+    }
 
 
 def sample_goal(rng: jax.Array, config: AnymalReachConfig) -> jax.Array:

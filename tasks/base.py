@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import numbers
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -12,6 +11,8 @@ import jax.numpy as jnp
 import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
+
+from rzjax import validate
 
 __all__ = ["MjxTask", "Oracle", "State", "TaskConfig", "episode_done", "nan_guard", "oracle"]
 
@@ -46,21 +47,27 @@ class TaskConfig:
     # ``fail``, a physics NaN or the time limit do. True restores ManiSkill's terminations.
     terminate_on_success: bool = False
 
+    # What each field allows beyond its type (rzjax.validate); a subclass adds its own
+    # ``RULES`` (a plain class attribute, not a field) and ``__post_init__`` merges them all.
+    RULES = {
+        "episode_length": validate.at_least(1),
+        "ctrl_dt": validate.above(0),
+        "sim_dt": validate.above(0),
+    }
+
     def __post_init__(self):
-        n = self.episode_length
-        if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-            raise ValueError(f"episode_length must be an int >= 1, got {n!r}")
-        if not (0.0 < self.sim_dt <= self.ctrl_dt):
-            raise ValueError(
-                f"sim_dt must be in (0, ctrl_dt={self.ctrl_dt}], got sim_dt={self.sim_dt}"
-            )
+        rules: dict = {}
+        for cls in reversed(type(self).__mro__):
+            rules.update(vars(cls).get("RULES", {}))
+        validate.check_fields(self, rules)
+        if self.sim_dt > self.ctrl_dt:
+            validate.fail(self, "sim_dt", f"must be in (0, ctrl_dt={self.ctrl_dt}]")
         # The physics runs n_substeps whole steps per control step; any remainder would make the
         # simulated control period differ from ctrl_dt (which the oracles and rewards assume).
         if abs(self.n_substeps * self.sim_dt - self.ctrl_dt) > 1e-9:
-            raise ValueError(
-                f"ctrl_dt={self.ctrl_dt} must be a whole multiple of sim_dt={self.sim_dt} "
-                f"(e.g. sim_dt={self.ctrl_dt / max(1, self.n_substeps):g})"
-            )
+            validate.fail(self, "sim_dt",
+                          f"ctrl_dt={self.ctrl_dt} must be a whole multiple of it "
+                          f"(e.g. sim_dt={self.ctrl_dt / max(1, self.n_substeps):g})")
 
     @property
     def n_substeps(self) -> int:

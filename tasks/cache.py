@@ -9,6 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
+from rzjax import atomic
+
 
 def cache_dir() -> Path:
     """``$RZJAX_CACHE_DIR/robots`` or ``~/.cache/rzjax/robots``."""
@@ -56,8 +58,5 @@ def cached_xml(key: str, build: Callable[[], str]) -> str:
         return path.read_text()
     xml = build()
     path.parent.mkdir(parents=True, exist_ok=True)
-    # per-process temp name: parallel test workers may build the same entry at once
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(xml)
-    tmp.replace(path)
+    atomic.write_text(path, xml)  # a unique temp file: parallel builders never mix entries
     return xml

@@ -53,6 +53,7 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import open_drawer_oracle, scene
 from rzjax.tasks.base import Oracle, TaskConfig
 from rzjax.tasks.panda import robot
@@ -96,17 +97,32 @@ class OpenDrawerConfig(TaskConfig):
     handle_y_range: tuple[float, float] = (-0.12, 0.12)
     yaw_range: tuple[float, float] = (-0.1 * math.pi, 0.1 * math.pi)
 
+    RULES = {
+        "solver_iterations": validate.at_least(1),
+        "cabinet_size": validate.each(validate.above(0)),  # and the box below
+        "drawer_height": validate.above(0),
+        "drawer_travel": validate.above(0),
+        "drawer_damping": validate.at_least(0),
+        "drawer_frictionloss": validate.at_least(0),
+        "drawer_mass": validate.above(0),
+        "robot_init_qpos_noise": validate.at_least(0),
+        "handle_dx_range": validate.ORDERED,
+        "handle_y_range": validate.ORDERED,
+        "yaw_range": validate.ORDERED,
+    }
+
     def __post_init__(self):
         super().__post_init__()
         depth, width, height = self.cabinet_size
         if not (0.2 <= depth <= 0.8 and 0.3 <= width <= 1.0 and 0.3 <= height <= 1.0):
-            raise ValueError(f"cabinet_size {self.cabinet_size} outside (0.2-0.8, 0.3-1, 0.3-1) m")
+            validate.fail(self, "cabinet_size",
+                          "must be (depth, width, height) in ([0.2, 0.8], [0.3, 1], [0.3, 1]) m")
         if not 0.06 <= self.drawer_height <= height - 4 * WALL:
-            raise ValueError(
-                f"drawer_height {self.drawer_height} must be in [0.06, {height - 4 * WALL}]")
+            validate.fail(self, "drawer_height",
+                          f"must be in [0.06, {height - 4 * WALL:g}] for this cabinet height")
         if not 0.05 <= self.drawer_travel <= depth - 0.06:
-            raise ValueError(
-                f"drawer_travel {self.drawer_travel} must be in [0.05, {depth - 0.06}]")
+            validate.fail(self, "drawer_travel",
+                          f"must be in [0.05, {depth - 0.06:g}] for this cabinet depth")
 
 
 def sample_geometry(seed: int) -> dict:

@@ -52,6 +52,7 @@ from brax import math as bm
 from brax.envs.base import State
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import peg_insertion_oracle, scene
 from rzjax.tasks.base import Oracle, TaskConfig
 from rzjax.tasks.panda import robot
@@ -92,18 +93,34 @@ class PegInsertionConfig(TaskConfig):
     box_xy_high: tuple[float, float] = (0.05, 0.4)
     box_yaw_range: tuple[float, float] = (math.pi / 2 - math.pi / 8, math.pi / 2 + math.pi / 8)
 
+    RULES = {
+        "solver_iterations": validate.at_least(1),
+        "peg_half_length": validate.above(0),
+        "peg_half_width": validate.above(0),
+        "hole_offset": validate.ANY,  # checked against the peg's size below
+        "clearance": validate.at_least(0),
+        "robot_init_qpos_noise": validate.at_least(0),
+        "peg_xy_low": validate.ANY,  # a corner; the pair is checked below
+        "peg_xy_high": validate.ANY,
+        "peg_yaw_range": validate.ORDERED,
+        "box_xy_low": validate.ANY,
+        "box_xy_high": validate.ANY,
+        "box_yaw_range": validate.ORDERED,
+    }
+
     def __post_init__(self):
         super().__post_init__()
+        for low, high in (("peg_xy_low", "peg_xy_high"), ("box_xy_low", "box_xy_high")):
+            if not all(a <= b for a, b in zip(getattr(self, low), getattr(self, high),
+                                              strict=True)):
+                validate.fail(self, high, f"must be >= {low}={getattr(self, low)} in x and y")
         length, r = self.peg_half_length, self.peg_half_width
         if not 0.0 < r + self.clearance < length:
-            raise ValueError(
-                f"peg_half_width + clearance ({r + self.clearance}) must lie in (0, "
-                f"peg_half_length={length})"
-            )
+            validate.fail(self, "clearance", f"must keep peg_half_width + clearance below "
+                          f"peg_half_length={length} (peg_half_width={r})")
         bound = 0.5 * (length - r)
-        if any(abs(c) > bound + 1e-9 for c in self.hole_offset) or len(self.hole_offset) != 2:
-            raise ValueError(
-                f"hole_offset {self.hole_offset} must be 2 values within +-{bound:.4f}")
+        if any(abs(c) > bound + 1e-9 for c in self.hole_offset):
+            validate.fail(self, "hole_offset", f"must be 2 values within +-{bound:.4f}")
 
 
 def sample_geometry(seed: int) -> dict:

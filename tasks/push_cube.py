@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import push_cube_oracle, scene
 from rzjax.tasks.base import Oracle, TaskConfig
 from rzjax.tasks.panda import robot
@@ -67,6 +68,17 @@ class PushCubeConfig(TaskConfig):
     cube_xy_range: float = 0.1  # xy ~ U([-range, range]^2)
     goal_radius: float = 0.1
     cube_friction: float = scene.DEFAULT_FRICTION
+
+    RULES = {
+        "solver_iterations": validate.at_least(1),
+        "ls_iterations": validate.at_least(1),
+        "cone": validate.one_of(scene.CONES),
+        "robot_init_qpos_noise": validate.at_least(0),
+        "cube_half_size": validate.above(0),
+        "cube_xy_range": validate.at_least(0),
+        "goal_radius": validate.above(0),
+        "cube_friction": validate.above(0),
+    }
 
 
 class PushCube(PandaTask):

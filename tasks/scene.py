@@ -54,6 +54,8 @@ __all__ = [
 ]
 
 
+CONES = ("pyramidal", "elliptic")  # MuJoCo friction cones the tasks accept
+
 def new_spec(**solver) -> mujoco.MjSpec:
     """An empty spec with the MJX-friendly solver options of the Panda tasks."""
     spec = mujoco.MjSpec()
@@ -70,8 +72,8 @@ def set_solver(
     cone: str = "pyramidal",
 ) -> None:
     """Implicitfast, few Newton iterations, no Euler damping: MJX's fast, stable settings."""
-    if cone not in ("pyramidal", "elliptic"):
-        raise ValueError(f"cone must be 'pyramidal' or 'elliptic', got {cone!r}")
+    if cone not in CONES:
+        raise ValueError(f"cone must be one of {CONES}, got {cone!r}")
     spec.option.timestep = sim_dt
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.iterations = iterations

@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import mujoco
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import scene, stack_cube_oracle
 from rzjax.tasks.base import Oracle, TaskConfig
 from rzjax.tasks.panda import robot
@@ -72,6 +73,17 @@ class StackCubeConfig(TaskConfig):
     offset_range: float = 0.1
     region_half: tuple[float, float] = (0.1, 0.2)
     cube_friction: float = scene.DEFAULT_FRICTION
+
+    RULES = {
+        "solver_iterations": validate.at_least(1),
+        "ls_iterations": validate.at_least(1),
+        "cone": validate.one_of(scene.CONES),
+        "robot_init_qpos_noise": validate.at_least(0),
+        "cube_half_size": validate.above(0),
+        "offset_range": validate.at_least(0),
+        "region_half": validate.each(validate.at_least(0)),
+        "cube_friction": validate.above(0),
+    }
 
 
 class StackCube(PandaTask):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
+from rzjax import validate
+
 RANDOM_FIXTURE = "tiny-random"  # the random-weight test fixture's model name
 RANDOM_FIXTURE_LABEL = f"{RANDOM_FIXTURE} (RANDOM WEIGHTS, test fixture, not CLIP)"
 ACTIVATIONS = ("quick_gelu", "gelu")
@@ -36,16 +38,13 @@ class CLIPConfig:
     ln_eps: float = 1e-5
 
     def __post_init__(self):
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        validate.check_fields(self, RULES)
         if self.image_size % self.patch_size:
-            raise ValueError(
-                f"image_size {self.image_size} is not a multiple of patch_size {self.patch_size}"
-            )
+            validate.fail(self, "patch_size", f"must divide image_size={self.image_size}")
         for tower in ("vision", "text"):
-            width, heads = getattr(self, f"{tower}_width"), getattr(self, f"{tower}_heads")
-            if width % heads:
-                raise ValueError(f"{tower}_width {width} is not divisible by {tower}_heads {heads}")
+            heads = getattr(self, f"{tower}_heads")
+            if getattr(self, f"{tower}_width") % heads:
+                validate.fail(self, f"{tower}_width", f"must be divisible by {tower}_heads={heads}")
 
     @property
     def grid(self) -> int:
@@ -74,6 +73,19 @@ class CLIPConfig:
         if unknown:
             raise ValueError(f"unknown CLIPConfig keys {unknown}; valid keys: {sorted(fields)}")
         return cls(**d)
+
+
+_POSITIVE = validate.at_least(1)
+# What every field allows beyond its type (rzjax.validate; tests keep the table complete).
+RULES = {
+    "name": validate.Rule("a non-empty name", lambda v: bool(v.strip())),
+    **{f: _POSITIVE for f in ("image_size", "patch_size", "vision_width", "vision_layers",
+                              "vision_heads", "text_width", "text_layers", "text_heads",
+                              "embed_dim", "vocab_size", "mlp_ratio")},
+    "context_length": validate.at_least(2),  # start and end tokens
+    "activation": validate.one_of(ACTIVATIONS),
+    "ln_eps": validate.above(0),
+}
 
 
 class _Model(NamedTuple):

@@ -21,6 +21,7 @@ from rzjax.clip.io import (
     TOKENIZER_FILES,
     WEIGHT_FILES,
     MissingTokenizerWarning,
+    check_dtypes,
     check_finite,
     load_converted,
     read_state_dict,
@@ -80,7 +81,9 @@ def convert(src: str, out: str, *, name: str | None = None, activation: str | No
     sd = read_state_dict(path, allow_pickle=allow_pickle)
     fmt = detect_format(sd)
     # Ignored buffers may hold -inf by design (OpenAI's causal attn_mask).
-    check_finite({k: v for k, v in sd.items() if k not in IGNORED_KEYS}, path)
+    weights = {k: v for k, v in sd.items() if k not in IGNORED_KEYS}
+    check_dtypes(weights, path)
+    check_finite(weights, path)
     hints = source_hints(side_dir)
     if activation:
         hints["activation"] = activation

@@ -14,6 +14,7 @@ import warnings
 
 import numpy as np
 
+from rzjax import atomic
 from rzjax.clip.config import CLIPConfig
 from rzjax.clip.tokenizer import BPE_GZ_NAME, find_bpe_gz
 
@@ -124,6 +125,22 @@ def check_finite(tensors: dict, what: str) -> None:
             )
 
 
+def _is_float(dtype: np.dtype) -> bool:
+    return dtype.kind == "f" or dtype.name == "bfloat16"  # ml_dtypes' bfloat16 has kind "V"
+
+
+def check_dtypes(tensors: dict, what: str, *, exact: np.dtype | None = None) -> None:
+    """Raise ValueError naming the first tensor of `tensors` that is not a float tensor (or not
+    of dtype `exact`): bool or int weights of the right shapes would load as garbage."""
+    for key in sorted(tensors):
+        dtype = np.asarray(tensors[key]).dtype
+        if (exact is not None and dtype != exact) or not _is_float(dtype):
+            want = np.dtype(exact).name if exact is not None else "floating-point"
+            raise ValueError(f"{what}: tensor {key!r} has dtype {dtype.name}, weights must be "
+                             f"{want}; the file is damaged or not a CLIP checkpoint: download "
+                             "or re-export it")
+
+
 def source_hints(directory: str) -> dict:
     """activation / head counts declared by a transformers config.json or open_clip_config.json."""
     hints: dict = {}
@@ -177,18 +194,23 @@ def missing_tokenizer_message(directory: str) -> str:
             f"tokenizer.json (or vocab.json + merges.txt) into {directory}")
 
 
+def _copy(src: str, dst: str) -> None:
+    with atomic.atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
+
+
 def _write_tokenizer(out_dir: str, tokenizer_dir: str | None) -> str | None:
     """Copy the source's tokenizer files, else open_clip's vocabulary; returns what was used."""
     if tokenizer_dir:
         for name in TOKENIZER_FILES:
             src, dst = os.path.join(tokenizer_dir, name), os.path.join(out_dir, name)
             if os.path.exists(src) and os.path.abspath(src) != os.path.abspath(dst):
-                shutil.copyfile(src, dst)
+                _copy(src, dst)
     if tokenizer_source(out_dir) is None:
         # Copy the vocabulary in, so the folder loads on an install without open-clip-torch.
         bundled = find_bpe_gz()
         if bundled is not None:
-            shutil.copyfile(bundled, os.path.join(out_dir, BPE_GZ_NAME))
+            _copy(bundled, os.path.join(out_dir, BPE_GZ_NAME))
     return tokenizer_source(out_dir)
 
 
@@ -207,13 +229,9 @@ def save_converted(out_dir: str, params: dict, config: CLIPConfig, *, source: di
     tokenizer = _write_tokenizer(out_dir, tokenizer_dir)
     meta = {"config": config.to_dict(), "source": source or {}, "format": "rzjax-clip-v1",
             "tokenizer": tokenizer}
-    tmp = os.path.join(out_dir, PARAMS_FILE + ".tmp")
-    save_file(flat, tmp, metadata={"rzjax": json.dumps(meta)})
-    os.replace(tmp, os.path.join(out_dir, PARAMS_FILE))
-    tmp = os.path.join(out_dir, CONFIG_FILE + ".tmp")
-    with open(tmp, "w") as f:
-        json.dump(meta, f, indent=2)
-    os.replace(tmp, os.path.join(out_dir, CONFIG_FILE))
+    with atomic.atomic_path(os.path.join(out_dir, PARAMS_FILE)) as tmp:
+        save_file(flat, tmp, metadata={"rzjax": json.dumps(meta)})
+    atomic.write_json(os.path.join(out_dir, CONFIG_FILE), meta)
     if tokenizer is None:
         warnings.warn(missing_tokenizer_message(out_dir), MissingTokenizerWarning, stacklevel=2)
     return out_dir
@@ -231,14 +249,17 @@ def load_converted(directory: str) -> tuple[dict, CLIPConfig, dict]:
     if not is_converted(directory):
         raise FileNotFoundError(f"no converted rzjax CLIP model in {directory} "
                                 f"(expected {PARAMS_FILE} and {CONFIG_FILE})")
+    config_path = os.path.join(directory, CONFIG_FILE)
     try:
-        with open(os.path.join(directory, CONFIG_FILE)) as f:
+        with open(config_path) as f:
             meta = json.load(f)
         config = CLIPConfig.from_dict(meta["config"])
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
-        raise ValueError(f"{os.path.join(directory, CONFIG_FILE)} is corrupt ({e}); convert "
-                         "the checkpoint again with python -m rzjax.clip.convert") from e
-    flat = read_safetensors(os.path.join(directory, PARAMS_FILE))
+    except (ValueError, KeyError, TypeError, AttributeError) as e:  # JSON or CLIPConfig errors
+        raise ValueError(f"{config_path} is corrupt or impossible ({' '.join(str(e).split())}); "
+                         "convert the checkpoint again with python -m rzjax.clip.convert") from e
+    params_path = os.path.join(directory, PARAMS_FILE)
+    flat = read_safetensors(params_path)
+    check_dtypes(flat, params_path, exact=np.dtype(np.float32))
     want = flatten(param_shapes(config))
     missing, extra = sorted(set(want) - set(flat)), sorted(set(flat) - set(want))
     if missing or extra:

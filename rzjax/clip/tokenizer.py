@@ -18,6 +18,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from rzjax import atomic
+
 SOT_ID = 49406
 EOT_ID = 49407
 SOT, EOT = "<|startoftext|>", "<|endoftext|>"
@@ -67,10 +69,9 @@ def find_bpe_gz() -> str | None:
 def write_vocab_files(vocab: dict[str, int], merges: Sequence[tuple[str, str]], out_dir: str):
     """Write transformers-style vocab.json + merges.txt (so any CLIP tokenizer can load them)."""
     os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "vocab.json"), "w", encoding="utf-8") as f:
-        json.dump(vocab, f, ensure_ascii=False)
-    with open(os.path.join(out_dir, "merges.txt"), "w", encoding="utf-8") as f:
-        f.write("#version: 0.2\n" + "".join(f"{a} {b}\n" for a, b in merges))
+    atomic.write_text(os.path.join(out_dir, "vocab.json"), json.dumps(vocab, ensure_ascii=False))
+    atomic.write_text(os.path.join(out_dir, "merges.txt"),
+                      "#version: 0.2\n" + "".join(f"{a} {b}\n" for a, b in merges))
 
 
 def _backend_from_vocab(vocab: dict[str, int], merges: Sequence[tuple[str, str]]):
@@ -229,5 +230,6 @@ class Tokenizer:
         return out
 
     def save(self, path: str):
-        """Write the backend as a tokenizer.json file."""
-        self._backend.save(path)
+        """Write the backend as a tokenizer.json file (atomically)."""
+        with atomic.atomic_path(path) as tmp:
+            self._backend.save(tmp)

@@ -16,6 +16,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from rzjax import validate
 from rzjax.completion import paper
 from rzjax.completion.episodes import (
     Episode,
@@ -40,6 +41,7 @@ from rzjax.completion.evaluator import (
 from rzjax.completion.evaluator import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
 from rzjax.completion.paper import TASK_ORDER
+from rzjax.render.options import MAX_RESOLUTION
 
 __all__ = ["PAPER_SOURCES", "BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
 
@@ -78,21 +80,42 @@ class BenchConfig:
     paper_episodes: str = "stored"  # one of PAPER_SOURCES
 
     def __post_init__(self):
+        validate.check_fields(self, _RULES)
         if not self.tasks:
-            raise ValueError("BenchConfig.tasks is empty")
+            validate.fail(self, "tasks", "must name at least one task")
         if len(set(self.tasks)) != len(self.tasks):
-            raise ValueError(f"BenchConfig.tasks has duplicates: {self.tasks}")
+            validate.fail(self, "tasks", "must name each task once")
         if self.run_seeded and self.seeds < 2:
-            raise ValueError(f"the seeded variant needs seeds >= 2, got {self.seeds}")
-        if self.n_boot < 100:
-            raise ValueError(f"n_boot={self.n_boot} is too small for a CI (>= 100)")
-        if self.paper_episodes not in PAPER_SOURCES:
-            raise ValueError(f"paper_episodes={self.paper_episodes!r}; valid: {PAPER_SOURCES}")
+            validate.fail(self, "seeds", "the seeded variant needs seeds >= 2")
+        unused = sorted({t for t, _ in self.baselines} - set(self.tasks))
+        if unused:
+            validate.fail(self, "baselines", f"names tasks {unused} that are not among tasks="
+                          f"{self.tasks}; give baseline prompts only for the tasks run")
         if self.paper_episodes == "stored" and self.first_seed != 0:
-            raise ValueError(
-                f"first_seed={self.first_seed} needs paper_episodes='rollout': the stored paper "
-                "episodes are the first successful seeds from 0"
-            )
+            validate.fail(self, "first_seed", "needs paper_episodes='rollout': the stored paper "
+                          "episodes are the first successful seeds from 0")
+
+
+# What every BenchConfig field allows beyond its type (rzjax.validate; tests keep it complete).
+_RULES = {
+    "tasks": validate.each(validate.Rule("a non-empty task name", lambda v: bool(v.strip()))),
+    "seeds": validate.at_least(1),
+    "n_seeded_stages": validate.at_least(2),
+    "height": validate.between(8, MAX_RESOLUTION),
+    "width": validate.between(8, MAX_RESOLUTION),
+    "alphas": validate.each(validate.between(0, 1)),
+    "vlmrm_alpha": validate.between(0, 1),
+    "n_boot": validate.Rule(">= 100 (a 95 % CI needs at least 100 resamples)",
+                            lambda v: v >= 100),
+    "latency_repeats": validate.at_least(1),
+    "eps": validate.above(0),
+    "first_seed": validate.at_least(0),
+    "rollout_batch": validate.at_least(1),
+    "baselines": validate.Rule("(task, sentence) pairs with a non-empty sentence",
+                               lambda v: all(validate.is_sentence(s) for _, s in v)),
+    "max_attempts": validate.at_least(1),
+    "paper_episodes": validate.one_of(PAPER_SOURCES),
+}
 
 
 @dataclasses.dataclass(frozen=True)

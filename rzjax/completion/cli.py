@@ -19,6 +19,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from rzjax import validate
 from rzjax.cli import OneLineParser, run_main
 from rzjax.completion.paper import TASK_ORDER
 from rzjax.errors import UserError
@@ -191,12 +192,12 @@ def _validate(a: argparse.Namespace) -> dict:
             f"--first-seed {a.first_seed}: the stored paper episodes start at seed 0; add "
             "--live-episodes to roll them out from another seed"
         )
-    out = Path(a.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {a.out} is a file; pass a folder for the report and figures")
-    writable = next(p for p in (out, *out.parents) if p.exists())
-    if not os.access(writable, os.W_OK):
-        raise UsageError(f"--out {a.out}: {writable} is not writable; pass a folder you can write")
+    for flag, folder in (("--out", a.out), ("--compilation-cache", a.compilation_cache)):
+        if folder:
+            try:
+                validate.writable_folder(folder, flag)
+            except validate.ConfigError as e:
+                raise UsageError(str(e)) from None
     names = [t.strip() for t in a.tasks.split(",") if t.strip()]
     unknown = [t for t in names if t not in tasks.names()]
     if unknown or not names:
@@ -205,8 +206,15 @@ def _validate(a: argparse.Namespace) -> dict:
     for item in a.baseline_prompt:
         if "=" not in item:
             raise UsageError(f"--baseline-prompt expects TASK=SENTENCE, got {item!r}")
-        t, s = item.split("=", 1)
-        baselines.append((t.strip(), s.strip()))
+        t, s = (x.strip() for x in item.split("=", 1))
+        if t not in names:
+            known = "not a task" if t not in tasks.names() else "not among --tasks"
+            raise UsageError(f"--baseline-prompt {item!r}: {t!r} is {known}; give TASK=SENTENCE "
+                             f"for one of {','.join(names)}")
+        if not validate.is_sentence(s):
+            raise UsageError(f"--baseline-prompt {item!r}: the sentence is empty; give "
+                             "TASK=SENTENCE with a non-empty sentence")
+        baselines.append((t, s))
     run_seeded = a.seeds is not None and not a.no_seeded
     return dict(
         tasks=tuple(dict.fromkeys(names)),

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import os
 import sys
 from collections.abc import Mapping
 from importlib import resources
@@ -24,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rzjax.atomic import atomic_path
 
 __all__ = [
     "FORMAT",
@@ -117,9 +118,8 @@ def write_npz(path: Path, arrays: Mapping[str, Any]) -> Path:
     """Write ``arrays`` to ``path`` atomically (temporary file + rename), compressed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez_compressed(tmp, **dict(arrays))
-    tmp.replace(path)
+    with atomic_path(path) as tmp:  # unique per writer: parallel processes never mix files
+        np.savez_compressed(tmp, **dict(arrays))
     return path
 
 

@@ -6,7 +6,6 @@ markdown and the CSV files show the same numbers.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
@@ -14,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rzjax import atomic
 from rzjax.completion import paper
 from rzjax.completion.metrics import METRICS, counts_rows, ref_key, seeded_rows, specificity
 
@@ -239,10 +239,9 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
     """Write report.md, table.csv, seeded.csv, episodes.csv and summary.json under ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     paths = {k: out / v for k, v in FILES.items()}
-    paths["md"].write_text(markdown_report(res))
+    atomic.write_text(paths["md"], markdown_report(res))
     source = measured_label(res)
-    with paths["table"].open("w", newline="") as f:
-        w = csv.writer(f)
+    with atomic.csv_writer(paths["table"]) as w:
         w.writerow(TABLE_COLUMNS.split())
         nt, ne = paper.PAPER_TRANSITIONS, paper.PAPER_EPISODES
         for q in paper.PAPER_ROWS:
@@ -257,15 +256,13 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
                     + [f"{r['rising']:.4f}", f"{r['rho']:.4f}", r["rho_undefined"]]
                     + [f"{r['latency_ms']:.3f}"]
                 )
-    with paths["seeded"].open("w", newline="") as f:
-        w = csv.writer(f)
+    with atomic.csv_writer(paths["seeded"]) as w:
         cols = SEEDED_COLUMNS.split()
         w.writerow(["variant", "source", "clip", *cols])
         for variant, sc in (("seeded", res.seeded), ("seeded_distractor", res.seeded_distractor)):
             for r in seeded_rows(res, sc) if sc else []:
                 w.writerow([variant, source, res.clip_label, *(r[k] for k in cols)])
-    with paths["episodes"].open("w", newline="") as f:
-        w = csv.writer(f)
+    with atomic.csv_writer(paths["episodes"]) as w:
         w.writerow(EPISODE_COLUMNS.split())
         variants = dict(
             paper=res.paper,
@@ -296,7 +293,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
             for e in res.paper_episodes
         ],
     )
-    paths["json"].write_text(json.dumps(summary, indent=1, default=float))
+    atomic.write_text(paths["json"], json.dumps(summary, indent=1, default=float))
     return paths
 
 
@@ -313,7 +310,8 @@ def _figure(w: float, h: float):
 def _save(fig, title: str, fontsize: int, path: Path) -> Path:
     fig.suptitle(title, fontsize=fontsize)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic.atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
     return path
 
 

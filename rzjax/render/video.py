@@ -6,6 +6,8 @@ import pathlib
 
 import numpy as np
 
+from rzjax.atomic import atomic_path
+
 
 def _as_frames(frames) -> np.ndarray:
     arr = (
@@ -36,18 +38,23 @@ def write_video(frames, path, fps: int = 20) -> pathlib.Path:
         raise ValueError(f"fps must be positive, got {fps}")
     arr = _as_frames(frames)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".gif":
-        from PIL import Image
+    with atomic_path(path) as tmp:  # a reader never sees half a video; a link is replaced
+        if suffix == ".gif":
+            from PIL import Image
 
-        images = [Image.fromarray(f) for f in arr]
-        images[0].save(
-            path, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0
-        )
-        return path
+            images = [Image.fromarray(f) for f in arr]
+            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                           duration=int(round(1000 / fps)), loop=0)
+        else:
+            _write_mp4(arr, tmp, fps, path)
+    return path
+
+
+def _write_mp4(arr: np.ndarray, tmp: str, fps: int, path: pathlib.Path) -> None:
     import cv2
 
     h, w = arr.shape[1:3]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
     if not writer.isOpened():
         raise RuntimeError(f"OpenCV could not open an mp4v writer for {path}")
     try:
@@ -55,4 +62,3 @@ def write_video(frames, path, fps: int = 20) -> pathlib.Path:
             writer.write(np.ascontiguousarray(f[..., ::-1]))  # OpenCV wants BGR
     finally:
         writer.release()
-    return path

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-import math
+
+from rzjax import validate
 
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
@@ -66,49 +67,37 @@ class RewardZeroConfig:
     shadows: bool = True
 
     def __post_init__(self):
-        def check(ok: bool, msg: str):
-            if not ok:
-                raise ValueError(f"RewardZeroConfig: {msg}")
-
-        check(self.potential in POTENTIALS, f"potential={self.potential!r}, valid: {POTENTIALS}")
-        check(self.r_base in R_BASES, f"r_base={self.r_base!r}, valid: {R_BASES}")
-        check(self.mode in SHAPING_MODES, f"mode={self.mode!r}, valid: {SHAPING_MODES}")
-        check(self.clip_dtype in CLIP_DTYPES,
-              f"clip_dtype={self.clip_dtype!r}, valid: {CLIP_DTYPES}")
-        check(self.clip_attention in CLIP_ATTENTION,
-              f"clip_attention={self.clip_attention!r}, valid: {CLIP_ATTENTION}")
-        check(0.0 <= self.alpha <= 1.0, f"alpha={self.alpha} must be in [0, 1]")
-        check(0.0 <= self.vlmrm_alpha <= 1.0, f"vlmrm_alpha={self.vlmrm_alpha} must be in [0, 1]")
-        for name in ("alpha", "vlmrm_alpha", "beta", "tau", "k", "weight"):
-            check(math.isfinite(getattr(self, name)),
-                  f"{name}={getattr(self, name)} must be a finite number")
-        check(self.k > 0, f"k={self.k} must be > 0")
-        check(self.beta >= 0, f"beta={self.beta} must be >= 0")
-        check(isinstance(self.interval, int) and self.interval >= 1,
-              f"interval={self.interval!r} must be an int >= 1")
-        res_ok = (isinstance(self.resolution, int) and not isinstance(self.resolution, bool)
-                  and self.resolution >= 8)
-        check(self.resolution is None or res_ok,
-              f"resolution={self.resolution!r} must be None or an int >= 8")
-        check(self.resolution is None or self.resolution <= MAX_RESOLUTION,
-              f"resolution={self.resolution} exceeds the limit of {MAX_RESOLUTION} pixels per "
-              "side (rzjax.reward.config.MAX_RESOLUTION); CLIP resizes frames to its 224 px "
-              "input, so use None (the model's size) or a few hundred pixels")
-        chunk_ok = isinstance(self.chunk_size, int) and self.chunk_size >= 1
-        check(self.chunk_size is None or chunk_ok,
-              f"chunk_size={self.chunk_size!r} must be None or an int >= 1")
-        check(isinstance(self.shadows, bool), f"shadows={self.shadows!r} must be a bool")
-        check(isinstance(self.baseline_prompts, tuple),
-              "baseline_prompts must be a tuple of strings (hashable)")
-        if self.potential == "vlmrm":
-            check(len(self.baseline_prompts) > 0,
-                  'potential="vlmrm" needs at least one baseline prompt in baseline_prompts')
+        validate.check_fields(self, RULES)
+        if self.potential == "vlmrm" and not self.baseline_prompts:
+            validate.fail(self, "baseline_prompts",
+                          'potential="vlmrm" needs at least one baseline prompt')
 
     @property
     def uses_clip(self) -> bool:
         """Whether this configuration renders frames and runs CLIP."""
         return self.potential != "oracle"
 
+
+# What every field allows beyond its type (rzjax.validate; tests keep the table complete).
+RULES = {
+    "potential": validate.one_of(POTENTIALS),
+    "alpha": validate.between(0, 1),
+    "vlmrm_alpha": validate.between(0, 1),
+    "baseline_prompts": validate.each(validate.SENTENCE),
+    "r_base": validate.one_of(R_BASES),
+    "beta": validate.at_least(0),
+    "tau": validate.ANY,
+    "k": validate.above(0),
+    "weight": validate.ANY,
+    "mode": validate.one_of(SHAPING_MODES),
+    "interval": validate.at_least(1),
+    "resolution": validate.between(
+        8, MAX_RESOLUTION, "rzjax.reward.config.MAX_RESOLUTION: CLIP resizes frames to its 224 px "
+        "input, so use None (the model's size) or a few hundred pixels"),
+    "clip_dtype": validate.one_of(CLIP_DTYPES),
+    "clip_attention": validate.one_of(CLIP_ATTENTION),
+    "chunk_size": validate.at_least(1),
+}
 
 DENSE_LABEL = "none (dense reward)"
 ORACLE_LABEL = "oracle progress (ground truth, not CLIP)"

@@ -29,6 +29,7 @@ from rzjax.reward import potentials as pot
 from rzjax.reward.config import RewardZeroConfig, describe
 from rzjax.reward.embedder import Embedder, as_embedder, resolve_dtype
 from rzjax.reward.wrapper import RewardZeroEnv, training_stack
+from rzjax.validate import ConfigError, is_sentence
 
 
 class TextEmbeddings(NamedTuple):
@@ -45,9 +46,11 @@ def goal_sentences(goal: str | Sequence[str] | None, env: Any = None) -> tuple[s
         goal = getattr(env, "goal", None) if env is not None else None
         if not goal:
             raise ValueError("no goal given and the env has no `goal` sentence; pass goal=")
-    sentences = (goal,) if isinstance(goal, str) else tuple(goal)
-    if not sentences or not all(isinstance(s, str) and s.strip() for s in sentences):
-        raise ValueError(f"goal must be a non-empty sentence or list of sentences, got {goal!r}")
+    sentences = (goal,) if isinstance(goal, str) else \
+        tuple(goal) if isinstance(goal, list | tuple) else None
+    if not sentences or not all(is_sentence(s) for s in sentences):
+        raise ConfigError(f"goal={goal!r}: must be a sentence or a list of sentences, each with "
+                          "at least one visible character")
     return sentences
 
 
@@ -175,6 +178,8 @@ class RewardZero:
         progress = getattr(env, "progress", None)
         _check_inputs(config, has_clip=clip is not None, caption_fn=caption_fn,
                       progress_fn=progress)
+        if goal is not None:
+            goal = goal_sentences(goal)  # checked where it enters, whatever the potential
         if not config.uses_clip:
             return cls(config, progress_fn=progress)
         embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
