@@ -282,7 +282,7 @@ def writable_folder(path: str | os.PathLike, what: str) -> None:
     """
     path = os.path.abspath(os.fspath(path))
     if os.path.exists(path) and not os.path.isdir(path):
-        raise ConfigError(f"{what} {path} is a file, not a folder; pass a folder path")
+        raise ConfigError(f"{what} {path} is a file; pass a folder path")
     probe = path
     while not os.path.exists(probe):
         parent = os.path.dirname(probe)

@@ -29,7 +29,7 @@ def test_a_task_without_tuned_settings_needs_an_explicit_ppo():
         ExperimentConfig(task="my_env")
     explicit = PPOConfig(num_timesteps=1000)
     assert ExperimentConfig(task="my_env", ppo=explicit).ppo is explicit
-    with pytest.raises(TypeError, match="ppo must be a PPOConfig"):
+    with pytest.raises(TypeError, match="ExperimentConfig.ppo=.*must be None or a PPOConfig"):
         ExperimentConfig(task="push_cube", ppo={"num_timesteps": 10})
 
 
@@ -57,7 +57,7 @@ def test_one_table_of_clip_names():
     fixture = clip.load("tiny-random")  # the labelled fixture itself, no download
     assert fixture.config == clip.tiny_random(0).config and fixture.config.random_fixture
     assert clip.describe(fixture.config).startswith(clip.RANDOM_FIXTURE_LABEL)
-    with pytest.raises(ValueError, match="clip='tiny' is not one of ViT-B-32"):
+    with pytest.raises(ValueError, match="clip='tiny': must be one of 'ViT-B-32'"):
         ExperimentConfig(task="point_mass", clip="tiny")
 
 

@@ -294,7 +294,8 @@ def test_reward_resolution_limit_is_up_front():
     from rzjax.reward.config import MAX_RESOLUTION, RewardZeroConfig
 
     assert RewardZeroConfig(resolution=MAX_RESOLUTION).resolution == MAX_RESOLUTION
-    with pytest.raises(ValueError, match=f"resolution=10000 exceeds the limit of {MAX_RESOLUTION}"):
+    with pytest.raises(ValueError, match=rf"resolution=10000: must be None or an int in \[8, "
+                                         rf"{MAX_RESOLUTION}\] \(rzjax.reward.config.MAX_RES"):
         RewardZeroConfig(resolution=10000)
     with pytest.raises(ValueError, match="must be None or an int"):
         RewardZeroConfig(resolution=True)
@@ -346,12 +347,15 @@ def test_import_has_no_side_effects():
 
 def test_command_line_prints_no_warp_notice(tmp_path):
     """The CLI quiets mujoco.mjx's optional-backend notices (rzjax.cli.run_main) before brax
-    loads; this run builds the env (importing mujoco.mjx) and stops at the unusable --out."""
-    afile = tmp_path / "afile"
-    afile.write_text("")
+    loads; this run builds the env (importing mujoco.mjx) and stops at the run folder it
+    cannot claim (a link planted under the claim file's name)."""
+    run = tmp_path / "point_mass_dense_seed0"
+    run.mkdir()
+    (run / ".rzjax-claim").symlink_to(tmp_path / "elsewhere")
     cmd = [sys.executable, "-m", "rzjax.train", "--task", "point_mass", "--reward", "dense",
-           "--out", str(afile)]
+           "--out", str(tmp_path)]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     both = out.stdout + out.stderr
-    assert out.returncode == 1 and "pick a writable --out" in out.stderr, both
+    assert out.returncode == 1 and "is a link; remove it" in out.stderr, both
+    assert not (tmp_path / "elsewhere").exists()
     assert "Failed to import warp" not in both and "mujoco_warp" not in both, both

@@ -19,7 +19,7 @@ from rzjax import run_folder, train, train_cli
 from rzjax.errors import UserError
 from rzjax.logging_utils import RunLogger, read_csv
 
-META = {"task": "point_mass", "reward": "dense", "seed": 0, "ppo": {"num_timesteps": 100,
+META = {"task": "point_mass", "reward": "dense", "seed": 0, "ppo": {"num_timesteps": 1000,
         "learning_rate": 3e-4}, "reward_zero": None, "task_overrides": {}, "clip": "ViT-B-32",
         "goal": ["g"]}
 SMALL = ["--task", "point_mass", "--reward", "dense", "--num-envs", "8", "--num-minibatches",

@@ -11,14 +11,14 @@ from rzjax.tasks.stack_cube import StackCubeConfig
 @pytest.mark.parametrize(
     "fields, message",
     [
-        ({"sim_dt": 0.0}, r"sim_dt must be in \(0, ctrl_dt=0.05\]"),
-        ({"sim_dt": -0.01}, r"sim_dt must be in \(0, ctrl_dt=0.05\]"),
-        ({"sim_dt": 0.1}, r"sim_dt must be in \(0, ctrl_dt=0.05\]"),
-        ({"sim_dt": float("nan")}, "sim_dt must be in"),
-        ({"sim_dt": 0.004}, r"ctrl_dt=0.05 must be a whole multiple of sim_dt=0.004"),
+        ({"sim_dt": 0.0}, r"Config.sim_dt=0.0: must be a finite number > 0"),
+        ({"sim_dt": -0.01}, r"Config.sim_dt=-0.01: must be a finite number > 0"),
+        ({"sim_dt": 0.1}, r"Config.sim_dt=0.1: must be in \(0, ctrl_dt=0.05\]"),
+        ({"sim_dt": float("nan")}, "Config.sim_dt=nan: must be a finite number > 0"),
+        ({"sim_dt": 0.004}, r"sim_dt=0.004: ctrl_dt=0.05 must be a whole multiple of it"),
         ({"ctrl_dt": 0.05, "sim_dt": 0.03}, "whole multiple"),
-        ({"episode_length": 0}, "episode_length must be an int >= 1"),
-        ({"episode_length": 2.5}, "episode_length must be an int >= 1"),
+        ({"episode_length": 0}, "Config.episode_length=0: must be an int >= 1"),
+        ({"episode_length": 2.5}, "Config.episode_length=2.5: must be an int >= 1"),
     ],
 )
 def test_every_task_config_checks_its_time_steps(fields, message):
