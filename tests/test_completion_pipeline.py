@@ -15,7 +15,7 @@ from brax.envs.base import State
 
 from rzjax.completion.benchmark import BenchConfig, run_benchmark
 from rzjax.completion.episodes import TaskHandle, collect_episodes
-from rzjax.completion.report import write_figures, write_tables
+from rzjax.completion.report import FILES, write_figures, write_tables
 from rzjax.completion.rollout import make_rollout
 
 
@@ -172,10 +172,19 @@ def test_pipeline_writes_tables_and_figures(tmp_path):
     phi0 = res.paper["clip_direct_a0.7"][0].potentials[0]
     assert phi0 == pytest.approx(0.7 * float(e0 @ g) - 0.3, abs=1e-5)
     assert res.paper["clip_direct_a1"][0].potentials[0] == pytest.approx(float(e0 @ g), abs=1e-5)
+    # links planted under every report file's name are replaced, their targets left alone
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    names = [*FILES.values(), "keyframes.png", "potential_vs_completion.png",
+             "seeded_potentials.png"]
+    for name in names:
+        (outside / name).write_text("precious")
+        (tmp_path / name).symlink_to(outside / name)
     paths = {**write_tables(res, tmp_path), **write_figures(res, tmp_path)}
     assert {"keyframes", "potentials", "seeded"} <= set(paths)  # seeded runs: their figure
     for p in paths.values():
-        assert p.is_file() and p.stat().st_size > 0
+        assert p.is_file() and not p.is_symlink() and p.stat().st_size > 0
+    assert all((outside / n).read_text() == "precious" for n in names)
     md = paths["md"].read_text()
     assert "quoted (paper Tab. 2" in md and "measured (rzjax MJX frames; fake-embedder" in md
     assert "not run: no captioner configured" in md and "Seeded distractor" in md
