@@ -47,6 +47,7 @@ class RunFolder(Callback):
         self.start = start or ResumePoint(None, 0, [], None)
         self.logger = None
         self.metadata: dict[str, Any] = {}
+        self.requested = 0
         self.tag = ""
 
     def on_start(self, run: RunInfo) -> None:
@@ -65,6 +66,7 @@ class RunFolder(Callback):
             meta = {**self.start.metadata, "resumes": resumes,
                     "resumed_from": self.start.checkpoint, "trained_steps": run.end_step}
         self.metadata = meta
+        self.requested = run.config.ppo.num_timesteps  # this run's ask (a resume may change it)
         os.makedirs(self.out_dir, exist_ok=True)
         atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         header = (f"task={meta['task']} reward={meta['reward']} seed={meta['seed']} "
@@ -86,7 +88,7 @@ class RunFolder(Callback):
             atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
                  "reward": meta["reward"], "seed": meta["seed"],
-                 "num_timesteps": meta["ppo"]["num_timesteps"]}
+                 "num_timesteps": self.requested}
         atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()

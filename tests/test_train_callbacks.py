@@ -54,6 +54,7 @@ def test_brax_calls_policy_params_fn_before_progress_fn_at_every_epoch():
     boundaries = [e for e in events if e[0] != "episodes"]
     steps = [s for kind, s in boundaries if kind == "params"]
     assert steps[0] == 0 and len(steps) == ppo.num_evals and steps == sorted(steps)
+    assert steps[-1] == ppo.trained_steps() == 640  # 600 asked: Brax trains whole epochs
     expected = [("params", 0)] + [e for s in steps[1:] for e in (("params", s), ("epoch", s))]
     assert boundaries == expected
     episodes = [i for i, e in enumerate(events) if e[0] == "episodes"]

@@ -46,14 +46,26 @@ def test_cli_smoke_run_and_resume(tmp_path, capsys):
     final = _json(os.path.join(run, "final.json"))
     assert {"success_once", "success_at_end", "return"} <= set(final)
     assert final["reward_model"] == clip.describe(clip.load("tiny-random").config)
+    # 2000 steps are 2 whole epochs of 1000 here: nothing rounded, every record says 2000
+    assert final["steps"] == rows[-1]["step"] == int(ckpts[-1]) == 2000
+    assert _json(os.path.join(run, "metadata.json"))["trained_steps"] == 2000
 
-    # --resume continues from the newest checkpoint and appends to the same CSV
+    # --resume continues from the newest checkpoint and appends to the same CSV; Brax trains
+    # the 1000 steps left as 2 epochs of 13 updates of 40 steps: 3040, said and recorded
     assert train_cli.main(SMALL + ["--steps", "3000", "--out", out, "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert ("note: Brax trains whole epochs: num_timesteps 3000 becomes 3040 (2 epochs of 520 "
+            "env steps from step 2000); the records state 3040") in err, err
     meta = _json(os.path.join(run, "metadata.json"))
     assert meta["resumed_from"].endswith(ckpts[-1])
+    assert meta["trained_steps"] == meta["resumes"][-1]["trained_steps"] == 3040
     rows2 = read_csv(os.path.join(run, "metrics.csv"))
-    assert len(rows2) > len(rows) and rows2[-1]["step"] >= 3000
-    assert int(sorted(os.listdir(os.path.join(run, "checkpoints")))[-1]) >= 3000
+    assert len(rows2) > len(rows) and rows2[-1]["step"] == 3040
+    assert int(sorted(os.listdir(os.path.join(run, "checkpoints")))[-1]) == 3040
+    final = _json(os.path.join(run, "final.json"))
+    assert final["steps"] == 3040 and final["num_timesteps"] == 3000
+    assert os.listdir(run).count(".rzjax-claim") == 1  # the claim file, released (empty)
+    assert os.path.getsize(os.path.join(run, ".rzjax-claim")) == 0
 
 
 def test_bad_flags_exit_2_with_message(capsys):
