@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from rzjax import validate
 from rzjax.clip.config import model_names
 from rzjax.ppo_config import PPOConfig
-from rzjax.registry import ppo_config
+from rzjax.registry import check_overrides, ppo_config
+from rzjax.registry import names as env_names
 
 if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package imports brax,
     # and the command line imports this module before it quiets mujoco's import notices
@@ -78,6 +79,8 @@ class ExperimentConfig:
         names = [name for name, _ in self.task_overrides]
         if len(set(names)) != len(names):
             validate.fail(self, "task_overrides", "must name each field once")
+        if self.task_overrides and self.task in env_names():
+            check_overrides(self.task, dict(self.task_overrides))  # before anything is built
 
     @property
     def reward_mode(self) -> str:

@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 from typing import Any, NamedTuple
 
 from rzjax.ppo_config import PPOConfig
 
-__all__ = ["make", "names", "ppo_config", "task_targets"]
+__all__ = ["check_overrides", "make", "names", "ppo_config", "task_targets"]
 
 
 class _Entry(NamedTuple):
@@ -112,6 +113,30 @@ def make(name: str, **overrides: Any) -> Any:
         return tasks.make(name, **overrides)
     module, cls = entry.target.split(":")
     return getattr(importlib.import_module(module), cls)(**{**dict(entry.defaults), **overrides})
+
+
+def check_overrides(name: str, overrides: dict[str, Any]) -> None:
+    """Raise ValueError naming the problem if ``make(name, **overrides)`` would refuse them:
+    an unknown field, or a value the task's config does not allow (checked without building
+    the env; a toy's overrides are checked against its constructor's parameters)."""
+    entry = _entry(name)
+    if entry.task:
+        from rzjax.tasks import registry as task_registry
+
+        cls = task_registry.task_class(name)
+        valid = {f.name for f in dataclasses.fields(cls.config_class)}
+        unknown = sorted(set(overrides) - valid)
+        if unknown:
+            raise ValueError(f"unknown override(s) {unknown} for task {name!r}; valid: "
+                             f"{', '.join(sorted(valid))}")
+        dataclasses.replace(cls.config_class(), **overrides)  # checks every field's value
+        return
+    module, cls_name = entry.target.split(":")
+    params = inspect.signature(getattr(importlib.import_module(module), cls_name)).parameters
+    unknown = sorted(set(overrides) - set(params))
+    if unknown:
+        raise ValueError(f"unknown override(s) {unknown} for {name!r}; valid: "
+                         f"{', '.join(sorted(params))}")
 
 
 def ppo_config(name: str, **overrides: Any) -> PPOConfig:

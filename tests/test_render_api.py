@@ -169,9 +169,9 @@ def test_bad_inputs_raise_clear_errors(lit):
         rz.render(scene, data, "front", 100_000, S)
     with pytest.raises(TypeError, match="height must be a Python int"):
         rz.render(scene, data, "front", 32.0, S)
-    with pytest.raises(ValueError, match="supersample must be 1 or 2"):
+    with pytest.raises(ValueError, match="RenderOptions.supersample=3: must be one of 1, 2"):
         rz.RenderOptions(supersample=3)
-    with pytest.raises(ValueError, match="headlight must be one of"):
+    with pytest.raises(ValueError, match="RenderOptions.headlight='bright': must be one of"):
         rz.RenderOptions(headlight="bright")
     with pytest.raises(TypeError, match="expects a mujoco.MjModel"):
         rz.build_scene("scene.xml")

@@ -14,6 +14,7 @@ from rzjax.completion import cli as completion_cli
 from rzjax.completion.benchmark import BenchConfig
 from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
+from rzjax.render.options import RenderOptions
 from rzjax.reward.config import RewardZeroConfig
 from rzjax.tasks import registry as task_registry
 from rzjax.validate import ConfigError, ConfigTypeError
@@ -28,10 +29,12 @@ def _all_rules(cls) -> dict:
     import rzjax.completion.benchmark as bench
     import rzjax.experiment as exp
     import rzjax.ppo_config as ppo_cfg
+    import rzjax.render.options as render_opts
     import rzjax.reward.config as rz_cfg
 
     tables = {RewardZeroConfig: rz_cfg.RULES, PPOConfig: ppo_cfg.RULES, ExperimentConfig: exp.RULES,
-              CLIPConfig: clip_cfg.RULES, BenchConfig: bench._RULES}
+              CLIPConfig: clip_cfg.RULES, BenchConfig: bench._RULES,
+              RenderOptions: render_opts.RULES}
     if cls in tables:
         return tables[cls]
     rules: dict = {}
@@ -40,7 +43,7 @@ def _all_rules(cls) -> dict:
     return rules
 
 
-CONFIGS = [RewardZeroConfig, PPOConfig, ExperimentConfig, CLIPConfig, BenchConfig,
+CONFIGS = [RewardZeroConfig, PPOConfig, ExperimentConfig, CLIPConfig, BenchConfig, RenderOptions,
            *_task_configs()]
 NAMESPACE = {"RewardZeroConfig": RewardZeroConfig}
 
@@ -124,6 +127,14 @@ def test_bad_values_are_one_line_naming_field_value_and_rule(make, names):
         make()
     msg = str(e.value)
     assert names in msg and "\n" not in msg, msg
+
+
+def test_task_overrides_are_checked_when_the_experiment_is_built():
+    with pytest.raises(ConfigError, match="PushCubeConfig.cube_half_size=-1.0: must be a finite"):
+        ExperimentConfig(task="push_cube", task_overrides=(("cube_half_size", -1.0),))
+    for task in ("push_cube", "point_mass"):
+        with pytest.raises(ValueError, match=r"unknown override\(s\) \['bogus'\]"):
+            ExperimentConfig(task=task, task_overrides=(("bogus", 1),))
 
 
 def test_values_are_normalised_as_they_pass():

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from rzjax import validate
+
 # Largest image side accepted by `render`: bigger frames are almost certainly a units mistake
 # (the per-frame working set grows with H*W, see docs/render.md).
 MAX_RESOLUTION = 4096
@@ -47,23 +49,18 @@ class RenderOptions:
     unsupported: str = "error"
 
     def __post_init__(self):
-        if self.supersample not in (1, 2):
-            raise ValueError(f"RenderOptions.supersample must be 1 or 2, got {self.supersample!r}")
-        if self.headlight not in _HEADLIGHT_MODES:
-            raise ValueError(
-                f"RenderOptions.headlight must be one of {_HEADLIGHT_MODES}, got {self.headlight!r}"
-            )
-        if self.unsupported not in _UNSUPPORTED_MODES:
-            raise ValueError(
-                f"RenderOptions.unsupported must be one of {_UNSUPPORTED_MODES}, "
-                f"got {self.unsupported!r}"
-            )
-        if len(self.background) != 3:
-            raise ValueError(f"RenderOptions.background must be 3 floats, got {self.background!r}")
-        if self.max_triangles < 0:
-            raise ValueError(f"RenderOptions.max_triangles must be >= 0, got {self.max_triangles}")
-        if not all(0 <= g < 6 for g in self.geom_groups):
-            raise ValueError(f"RenderOptions.geom_groups must lie in 0..5, got {self.geom_groups}")
-        # Normalise sequences to tuples so the dataclass stays hashable.
-        object.__setattr__(self, "geom_groups", tuple(int(g) for g in self.geom_groups))
-        object.__setattr__(self, "background", tuple(float(c) for c in self.background))
+        validate.check_fields(self, RULES)  # sequences become tuples: the value stays hashable
+
+
+# What every field allows beyond its type (rzjax.validate; tests keep the table complete).
+RULES = {
+    "supersample": validate.one_of((1, 2)),
+    "ambient": validate.at_least(0),
+    "specular": validate.at_least(0),
+    "headlight": validate.one_of(_HEADLIGHT_MODES),
+    "geom_groups": validate.each(validate.between(0, 5)),
+    "background": validate.each(validate.between(0, 1)),
+    "checker_size": validate.above(0),
+    "max_triangles": validate.at_least(0),
+    "unsupported": validate.one_of(_UNSUPPORTED_MODES),
+}
