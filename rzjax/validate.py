@@ -30,6 +30,8 @@ import typing
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
+import numpy as np
+
 from rzjax.errors import UserError
 
 __all__ = ["ANY", "SENTENCE", "ConfigError", "ConfigTypeError", "Rule", "above", "at_least",
@@ -164,7 +166,7 @@ def _coerce(value, tp):
                 return out
         return _NO
     if tp is bool:
-        return bool(value) if isinstance(value, bool) or type(value).__name__ == "bool_" else _NO
+        return bool(value) if _is_bool(value) else _NO
     if tp is int:
         ok = isinstance(value, numbers.Integral) and not _is_bool(value)
         return int(value) if ok else _NO
@@ -193,7 +195,7 @@ def _coerce(value, tp):
 
 
 def _is_bool(value) -> bool:
-    return isinstance(value, bool) or type(value).__name__ == "bool_"
+    return isinstance(value, bool | np.bool_)
 
 
 @functools.cache

@@ -142,8 +142,11 @@ def test_values_are_normalised_as_they_pass():
     assert rz.beta == 1.0 and isinstance(rz.beta, float)
     assert rz.baseline_prompts == ("a robot arm",) and type(rz.interval) is int
     assert hash(PPOConfig(policy_hidden=[8, 8])) == hash(PPOConfig(policy_hidden=(8, 8)))
+    assert RewardZeroConfig(shadows=np.False_).shadows is False
     with pytest.raises(ConfigTypeError, match="shadows=1: must be a bool"):
         RewardZeroConfig(shadows=1)  # 1 is no bool
+    with pytest.raises(ConfigTypeError, match="interval=True: must be an int"):
+        RewardZeroConfig(interval=True)  # nor is True an int
 
 
 def test_reward_zero_goal_is_checked_whatever_the_potential():
