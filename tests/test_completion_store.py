@@ -70,7 +70,7 @@ def test_custom_handles_and_seeds_need_live_rollouts():
     h = TaskHandle("line", None, None, None, "goal", "cam", 4, "repr")
     with pytest.raises(store.MissingEpisodesError, match="rollout"):
         paper_fingerprint(h)
-    with pytest.raises(ValueError, match="first_seed=3 needs paper_episodes='rollout'"):
+    with pytest.raises(ValueError, match="first_seed=3: needs paper_episodes='rollout'"):
         BenchConfig(first_seed=3)
     with pytest.raises(ValueError, match="paper_episodes"):
         BenchConfig(paper_episodes="frames")
