@@ -11,7 +11,7 @@ import dataclasses
 import functools
 from collections.abc import Callable
 
-from rzjax import validate
+from rzjax.validate import above, at_least, between, check_fields, each, fail, one_of
 
 ACTIVATIONS = ("swish", "tanh", "relu", "elu")
 DISTRIBUTIONS = ("tanh_normal", "normal")
@@ -80,10 +80,10 @@ class PPOConfig:
         return functools.partial(ppo_networks.make_ppo_networks, **kwargs)
 
     def __post_init__(self):
-        validate.check_fields(self, RULES)
+        check_fields(self, RULES)
         bs, mb, n = self.resolved_batch_size, self.num_minibatches, self.num_envs
         if (bs * mb) % n:
-            validate.fail(
+            fail(
                 self, "num_envs",
                 f"batch_size*num_minibatches = {bs}*{mb} = {bs * mb} must be a multiple of "
                 f"num_envs = {n} (Brax collects whole rollouts of all envs); pick num_envs as a "
@@ -93,7 +93,7 @@ class PPOConfig:
         """Raise ValueError naming the problem if Brax would reject these settings on
         ``device_count`` devices (every other check runs when the config is built)."""
         if self.num_envs % device_count:
-            validate.fail(self, "num_envs",
+            fail(self, "num_envs",
                           f"must be divisible by the {device_count} devices")
 
     def trained_steps(self, start: int = 0) -> int:
@@ -145,27 +145,27 @@ class PPOConfig:
 
 # What every field allows beyond its type (rzjax.validate; tests keep the table complete).
 RULES = {
-    "num_timesteps": validate.at_least(1),
-    "num_envs": validate.at_least(1),
-    "unroll_length": validate.at_least(1),
-    "num_minibatches": validate.at_least(1),
-    "num_updates_per_batch": validate.at_least(1),
-    "batch_size": validate.at_least(1),
-    "discounting": validate.between(0, 1),
-    "gae_lambda": validate.between(0, 1),
-    "learning_rate": validate.above(0),
-    "entropy_cost": validate.at_least(0),
-    "clipping_epsilon": validate.above(0),
-    "max_grad_norm": validate.above(0),
-    "vf_loss_coefficient": validate.at_least(0),
-    "reward_scaling": validate.above(0),
-    "num_evals": validate.at_least(2),  # the initial evaluation + at least one epoch
-    "num_eval_envs": validate.at_least(1),
-    "policy_hidden": validate.each(validate.at_least(1)),
-    "value_hidden": validate.each(validate.at_least(1)),
-    "num_resets_per_eval": validate.at_least(0),
-    "distribution": validate.one_of(DISTRIBUTIONS),
-    "noise_std_type": validate.one_of(NOISE_STD_TYPES),
-    "init_noise_std": validate.above(0),
-    "activation": validate.one_of(ACTIVATIONS),
+    "num_timesteps": at_least(1),
+    "num_envs": at_least(1),
+    "unroll_length": at_least(1),
+    "num_minibatches": at_least(1),
+    "num_updates_per_batch": at_least(1),
+    "batch_size": at_least(1),
+    "discounting": between(0, 1),
+    "gae_lambda": between(0, 1),
+    "learning_rate": above(0),
+    "entropy_cost": at_least(0),
+    "clipping_epsilon": above(0),
+    "max_grad_norm": above(0),
+    "vf_loss_coefficient": at_least(0),
+    "reward_scaling": above(0),
+    "num_evals": at_least(2),  # the initial evaluation + at least one epoch
+    "num_eval_envs": at_least(1),
+    "policy_hidden": each(at_least(1)),
+    "value_hidden": each(at_least(1)),
+    "num_resets_per_eval": at_least(0),
+    "distribution": one_of(DISTRIBUTIONS),
+    "noise_std_type": one_of(NOISE_STD_TYPES),
+    "init_noise_std": above(0),
+    "activation": one_of(ACTIVATIONS),
 }

@@ -34,9 +34,9 @@ import numpy as np
 
 from rzjax.errors import UserError
 
-__all__ = ["ANY", "SENTENCE", "ConfigError", "ConfigTypeError", "Rule", "above", "at_least",
-           "between", "check_fields", "check_rules_cover", "each", "fail", "is_sentence",
-           "one_of", "ordered_pair", "writable_folder"]
+__all__ = ["ANY", "ORDERED", "SENTENCE", "ConfigError", "ConfigTypeError", "Rule", "above",
+           "at_least", "between", "check_fields", "check_rules_cover", "describe_type", "each",
+           "fail", "is_sentence", "one_of", "ordered_pair", "writable_folder"]
 
 
 class ConfigError(UserError, ValueError):
