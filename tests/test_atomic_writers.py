@@ -177,6 +177,34 @@ def test_converted_clip_folder(tmp_path, plant):
     assert clip_io.load_converted(str(out))[1] == config
 
 
+def test_clip_cache_entry_replaces_a_planted_link(tmp_path, monkeypatch):
+    from safetensors.numpy import save_file
+
+    from rzjax import clip
+    from rzjax.clip import config as clip_config
+    from rzjax.clip import convert as convert_mod
+    from rzjax.clip import hub
+    from rzjax.clip.checkpoint import expected_keys
+
+    tiny = clip.get_config("tiny")
+    rng = np.random.default_rng(0)
+    sd = {k: (0.05 * rng.normal(size=s)).astype(np.float32)
+          for k, s in expected_keys(tiny, "openai").items()}
+    sd["logit_scale"] = np.asarray(2.0, np.float32)
+    src = tmp_path / "download.safetensors"
+    save_file(sd, str(src))
+    monkeypatch.setattr(hub, "model", lambda name: clip_config._Model(tiny, "owner/repo"))
+    monkeypatch.setattr(convert_mod, "download", lambda *a, **k: str(src))
+    root = tmp_path / "cache"
+    target = root / hub.cache_key("x", "owner/repo", "open_clip_model.safetensors", None)
+    target.parent.mkdir(parents=True)
+    elsewhere = tmp_path / "elsewhere"
+    target.symlink_to(elsewhere, target_is_directory=True)  # dangling: not a converted copy
+    loaded = hub.load("x", cache_dir=str(root))
+    assert loaded.config.name == "tiny" and target.is_dir() and not target.is_symlink()
+    assert not elsewhere.exists()
+
+
 def test_robot_model_cache(tmp_path, plant, monkeypatch):
     from rzjax.tasks import cache
 

@@ -97,6 +97,8 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
             warnings.simplefilter("ignore", MissingTokenizerWarning)
             convert(path, tmp, name=config.name, activation="quick_gelu" if official else None)
         if not is_converted(target):  # another process may have finished first
+            if os.path.islink(target):  # a link planted under the name: replaced, not followed
+                os.remove(target)
             os.replace(tmp, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
