@@ -20,7 +20,6 @@ marked so: their times are not throughput figures.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
 import glob
 import json
@@ -33,6 +32,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from benchutil import write_results  # noqa: E402
 
+from rzjax.overrides import parse_variant  # noqa: E402  (one syntax with rzjax.train --set)
+
 THRESHOLDS = (0.5, 0.8, 0.9)
 # exclusive: one process on the card; shared: several on one card; cpu: the CPU lane
 # (bench/cpu_learning.py, one process per core), seconds of a CPU core, not of a GPU
@@ -44,30 +45,6 @@ FIELDS = ["task", "variant", "reward", "reward_model", "seeds", "steps", "comple
           *[f"train_s_to_{int(t * 100)}" for t in THRESHOLDS],
           "reached_50", "reached_80", "reached_90", "train_s", "compile_s", "env_steps_per_s",
           "card", "timing"]
-
-
-def parse_variant(text: str) -> tuple[str, dict, dict, dict]:
-    """``NAME:task.k=v,ppo.k=v,reward.k=v`` -> (name, task, PPO, RewardZeroConfig overrides)."""
-    name, _, body = text.partition(":")
-    task, ppo, reward = {}, {}, {}
-    for item in filter(None, (s.strip() for s in body.split(","))):
-        key, eq, raw = item.partition("=")
-        scope, dot, field = key.partition(".")
-        if not (eq and dot and scope in ("task", "ppo", "reward")):
-            raise ValueError(f"--variant item {item!r}: expected task.FIELD=VALUE, "
-                             "ppo.FIELD=VALUE or reward.FIELD=VALUE")
-        low = raw.strip().lower()
-        if low in ("true", "false"):
-            value = low == "true"
-        else:
-            try:
-                value = ast.literal_eval(raw.strip())
-            except (ValueError, SyntaxError):
-                value = raw.strip()
-        {"task": task, "ppo": ppo, "reward": reward}[scope][field] = value
-    if not name:
-        raise ValueError(f"--variant {text!r} needs a name: NAME:overrides")
-    return name, task, ppo, reward
 
 
 def train_time_curve(rows: list[dict]) -> tuple[np.ndarray, float]:

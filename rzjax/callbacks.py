@@ -2,7 +2,10 @@
 
 ``RunFolder`` writes metadata.json, metrics.csv, TensorBoard, final.json and the plots of one
 run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders); ``ProgressBar`` shows a
-tqdm bar with the latest success rate. Each works alone, so a notebook can pick any of them.
+tqdm bar with the latest success rate, ``EvalLines`` one line per evaluation without a bar,
+``CompileTime`` how long the first epoch spent tracing and compiling; ``VideoRecorder``
+(``rzjax.video_callback``) films the policy. Each works alone, so a notebook can pick any of
+them.
 """
 
 from __future__ import annotations
@@ -16,7 +19,13 @@ from typing import Any
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 from rzjax.run_folder import ResumePoint, atomic_write_json
 
-__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "run_metadata"]
+__all__ = ["Checkpointer", "CompileTime", "EvalLines", "ProgressBar", "RunFolder",
+           "eval_line", "final_line", "run_metadata"]
+
+# jax.monitoring events of tracing, lowering and XLA compilation (jax._src.dispatch).
+COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+                  "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                  "/jax/core/compile/backend_compile_duration")
 
 
 def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str, Any]:
@@ -29,6 +38,7 @@ def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str
             "reward_model": reward_model, "ppo": dataclasses.asdict(cfg.ppo),
             "reward_zero": dataclasses.asdict(cfg.reward) if cfg.reward is not None else None,
             "task_overrides": dict(cfg.task_overrides), "clip": cfg.clip,
+            "final_eval_envs": cfg.final_eval_envs,
             "goal": list(cfg.goal) or [getattr(env, "goal", "")],
             "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
 
@@ -93,7 +103,10 @@ class Checkpointer(Callback):
 
     def on_start(self, run: RunInfo) -> None:
         """Build the network config stored beside every checkpoint."""
-        from brax.training import checkpoint as brax_ckpt
+        from rzjax import quiet_imports
+
+        with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+            from brax.training import checkpoint as brax_ckpt
 
         self._config = brax_ckpt.network_config(
             observation_size=run.env.observation_size, action_size=run.env.action_size,
@@ -101,11 +114,92 @@ class Checkpointer(Callback):
             network_factory=run.network_factory)
 
     def on_params(self, step: int, params: Any) -> None:
-        """Save the parameters of ``step``."""
-        from brax.training import checkpoint as brax_ckpt
+        """Save the parameters of ``step`` (readable by Brax's PPO ``load_policy`` too)."""
+        from rzjax.policy import save_checkpoint
 
-        brax_ckpt.save(self.ckpt_dir, step, params, self._config)
-        self.last = os.path.join(self.ckpt_dir, f"{step:012d}")
+        self.last = save_checkpoint(self.ckpt_dir, step, params, self._config)
+
+
+def eval_line(tag: str, row: dict[str, float]) -> str:
+    """One evaluation row as a log line: step, env steps/s and the three success metrics."""
+    nan = float("nan")
+    return (f"[{tag}] step {int(row['step'])}: sps {row.get('env_steps_per_s', nan):.0f} "
+            f"success_once {row.get('eval/success_once', nan):.3f} "
+            f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
+            f"return {row.get('eval/return', nan):.3f}")
+
+
+def final_line(tag: str, result: TrainResult) -> str:
+    """The final evaluation as a log line."""
+    f = result.final_eval
+    if "success_once" not in f:
+        return f"[{tag}] done ({f.get('wall_s', float('nan')):.0f} s; no final evaluation)"
+    return (f"[{tag}] final ({int(f['eval_envs'])} eval envs): success_once "
+            f"{f['success_once']:.3f} success_at_end {f['success_at_end']:.3f} "
+            f"return {f['return']:.3f}  ({f['wall_s']:.0f} s)")
+
+
+class EvalLines(Callback):
+    """One line per evaluation and one for the final evaluation, through ``log``."""
+
+    def __init__(self, log=print):
+        self.log = log
+        self.tag = ""
+
+    def on_start(self, run: RunInfo) -> None:
+        """Remember the run's tag."""
+        self.tag = run.tag
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """Log the row's headline numbers (the untrained step-0 row too)."""
+        self.log(eval_line(self.tag, row))
+
+    def on_end(self, result: TrainResult) -> None:
+        """Log the final evaluation."""
+        self.log(final_line(self.tag, result))
+
+
+class CompileTime(Callback):
+    """After the first epoch, logs its wall time and how much of it JAX spent tracing,
+    lowering and compiling (``jax.monitoring`` durations; 0 s when the persistent cache
+    held every program)."""
+
+    def __init__(self, log=print):
+        self.log = log
+        self.seconds = 0.0
+        self._t0 = 0.0
+        self._start = 0
+        self._listening = False
+
+    def _listen(self, event: str, duration: float, **_) -> None:
+        if event in COMPILE_EVENTS:
+            self.seconds += duration
+
+    def on_start(self, run: RunInfo) -> None:
+        """Start counting compile time."""
+        import jax
+
+        self._t0, self._start, self.seconds = time.time(), run.start_step, 0.0
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        self._listening = True
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """At the first trained row: log the first epoch's time and its compile share."""
+        if self._listening and row["step"] > self._start:
+            self._stop()
+            self.log(f"first epoch: {time.time() - self._t0:.1f} s, of which {self.seconds:.1f}"
+                     " s tracing and compiling (later epochs reuse the compiled programs)")
+
+    def on_end(self, result: TrainResult) -> None:
+        """Stop counting (a run without a trained row)."""
+        self._stop()
+
+    def _stop(self) -> None:
+        if self._listening:
+            import jax
+
+            jax.monitoring.unregister_event_duration_listener(self._listen)
+            self._listening = False
 
 
 class ProgressBar(Callback):
@@ -134,16 +228,9 @@ class ProgressBar(Callback):
         self.bar.set_postfix(sps=f"{row.get('env_steps_per_s', nan):.0f}",
                              success=f"{row.get('eval/success_once', nan):.2f}")
         if self.lines and step > 0:
-            self.bar.write(
-                f"[{self.tag}] step {step}: sps {row.get('env_steps_per_s', nan):.0f} "
-                f"success_once {row.get('eval/success_once', nan):.3f} "
-                f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
-                f"return {row.get('eval/return', nan):.3f}")
+            self.bar.write(eval_line(self.tag, row))
 
     def on_end(self, result: TrainResult) -> None:
         """Close the bar and print the final evaluation."""
         self.bar.close()
-        f = result.final_eval
-        print(f"[{self.tag}] final ({int(f['eval_envs'])} eval envs): success_once "
-              f"{f['success_once']:.3f} success_at_end {f['success_at_end']:.3f} "
-              f"return {f['return']:.3f}  ({f['wall_s']:.0f} s)")
+        print(final_line(self.tag, result))

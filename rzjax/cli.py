@@ -36,13 +36,33 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, what shells report for Ctrl-C
 # What a user can cause and fix; everything else is a bug and keeps its traceback.
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, ValueError, OSError, ImportError)
 
-__all__ = ["DEBUG_ENV", "USER_ERRORS", "OneLineParser", "debug_enabled", "one_line", "run_main"]
+__all__ = ["DEBUG_ENV", "USER_ERRORS", "HelpFormatter", "OneLineParser", "debug_enabled",
+           "one_line", "run_main"]
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` with every default: a flag's ``default_text`` attribute (set where the
+    default lives in a config dataclass and the flag defaults to "not given"), else the
+    parser's own default; switches and empty defaults get no suffix."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        shown = getattr(action, "default_text", None)
+        if shown is not None:
+            return f"{text} (default: {shown})"
+        d = action.default
+        # identity, not ==: a default of 0 is shown (0 == False)
+        if d is None or d is False or d is argparse.SUPPRESS or d == [] or "%(default)" in text:
+            return text
+        return super()._get_help_string(action)
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An ArgumentParser with ``--debug`` whose errors are one line (no usage block), exit 2."""
+    """An ArgumentParser with ``--debug`` whose errors are one line (no usage block), exit 2,
+    and whose ``--help`` shows every default (``HelpFormatter``)."""
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
         self.add_argument(DEBUG_FLAG, action="store_true",
                           help=f"show full tracebacks on errors (or set {DEBUG_ENV}=1)")

@@ -3,6 +3,9 @@
 ManiSkill evaluates with ``ignore_terminations`` (no partial resets): every eval env runs the
 full episode length, ``success_once`` is whether ``success`` was ever 1, ``success_at_end``
 whether it is 1 at the last step, and ``return`` the sum of the env's (dense) reward.
+
+``evaluate_policy(rzjax.load_policy(run_dir), episodes)`` evaluates a trained run's checkpoint
+the same way; ``python -m rzjax.evaluate RUN_DIR`` (``rzjax.evaluate_cli``) also films it.
 """
 
 from __future__ import annotations
@@ -13,7 +16,16 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax.envs.wrappers import training as brax_training
+
+from rzjax import quiet_imports
+
+with quiet_imports.quiet():  # brax imports mujoco.mjx, which prints optional-backend notices
+    from brax.envs.wrappers import training as brax_training
+
+# Evaluation keys: PRNGKey(offset + the run's seed), so re-evaluating the final parameters with
+# the run's episode count reproduces final.json exactly.
+EPOCH_EVAL_KEY_OFFSET = 10_000
+FINAL_EVAL_KEY_OFFSET = 20_000
 
 
 def episode_stats(success: jnp.ndarray, reward: jnp.ndarray) -> dict[str, jnp.ndarray]:
@@ -58,3 +70,26 @@ def summarize(stats: dict[str, Any]) -> dict[str, float]:
         out[k] = float(v.mean())
         out[f"{k}_std"] = float(v.std())
     return out
+
+
+def evaluate_policy(loaded: Any, episodes: int, seed: int | None = None) -> dict[str, float]:
+    """Summary (means and stds) of ``episodes`` evaluation episodes of a ``LoadedPolicy``.
+
+    ``seed`` picks the episodes' key, ``PRNGKey(FINAL_EVAL_KEY_OFFSET + seed)``; the default,
+    the run's own seed, gives the episodes of its final evaluation.
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be an int >= 1")
+    seed = loaded.config.seed if seed is None else seed
+    length = int(getattr(loaded.env, "episode_length", 50))
+    run = make_evaluator(loaded.env, loaded.make_policy, episodes, length)
+    stats = summarize(run(loaded.params, jax.random.PRNGKey(FINAL_EVAL_KEY_OFFSET + seed)))
+    return {**stats, "eval_envs": episodes}
+
+
+if __name__ == "__main__":  # ``python -m rzjax.evaluate``: the command line on this module
+    import sys
+
+    from rzjax.evaluate_cli import main
+
+    sys.exit(main())

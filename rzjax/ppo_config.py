@@ -65,8 +65,12 @@ class PPOConfig:
 
     def network_factory(self) -> Callable:
         """Brax's ``make_ppo_networks`` with this config's sizes, head and activation."""
-        from brax.training.agents.ppo import networks as ppo_networks
         from flax import linen
+
+        from rzjax import quiet_imports
+
+        with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+            from brax.training.agents.ppo import networks as ppo_networks
 
         kwargs: dict = dict(policy_hidden_layer_sizes=self.policy_hidden,
                             value_hidden_layer_sizes=self.value_hidden)

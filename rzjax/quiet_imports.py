@@ -9,7 +9,8 @@ brax or the user, its module body runs with stdout captured, and every captured 
 those two notices is written back. It costs nothing until then and does nothing when mjx was
 already imported. Importing rzjax installs nothing: every rzjax command line installs it as it
 starts (`rzjax.cli.run_main`); a notebook or script may call `install()` itself before it
-imports brax or mujoco.mjx.
+imports brax or mujoco.mjx. rzjax's own modules import brax and mujoco.mjx inside `quiet()`, a
+block that filters stdout only while it runs: importing any rzjax module prints nothing.
 """
 
 from __future__ import annotations
@@ -23,6 +24,15 @@ from collections.abc import Iterator, Sequence
 
 WARP_MODULE = "mujoco.mjx.warp"
 WARP_NOTICES = ("Failed to import warp:", "Failed to import mujoco_warp:")
+
+
+def quiet() -> contextlib.AbstractContextManager:
+    """Stdout with mujoco.mjx's two optional-backend notices dropped (``filtered_stdout``).
+
+    rzjax wraps its own imports of brax and mujoco.mjx in it, so importing rzjax prints
+    nothing; it changes nothing once mujoco.mjx is imported, and nothing outlives the block.
+    """
+    return filtered_stdout(WARP_NOTICES)
 
 
 @contextlib.contextmanager

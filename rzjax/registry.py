@@ -17,11 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 from typing import Any, NamedTuple
 
 from rzjax.ppo_config import PPOConfig
 
-__all__ = ["make", "names", "ppo_config", "task_targets"]
+__all__ = ["make", "names", "ppo_config", "task_targets", "toy_class", "toy_defaults"]
 
 
 class _Entry(NamedTuple):
@@ -103,15 +104,37 @@ def task_targets() -> dict[str, str]:
     return {name: e.target for name, e in _ENVS.items() if e.task}
 
 
+def toy_class(name: str) -> type:
+    """The class of a toy env (one that is not an rzjax task, e.g. point_mass)."""
+    entry = _entry(name)
+    if entry.task:
+        raise ValueError(f"{name!r} is an rzjax task (rzjax.tasks.task_class), not a toy")
+    module, cls = entry.target.split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def toy_defaults(name: str) -> dict[str, Any]:
+    """The keyword arguments a toy env is built with: its constructor's defaults, then ours."""
+    params = inspect.signature(toy_class(name)).parameters.values()
+    return {**{p.name: p.default for p in params if p.default is not p.empty},
+            **dict(_entry(name).defaults)}
+
+
 def make(name: str, **overrides: Any) -> Any:
-    """The env ``name``; keyword overrides replace fields of a task's config (typos raise)."""
+    """The env ``name``; keyword overrides replace fields of a task's config (typos raise).
+
+    Like ``rzjax.tasks.make``, it readies JAX for Brax's trainers (``rzjax.brax_compat``), so
+    the env also trains with a plain ``brax.training.agents.ppo.train``.
+    """
+    from rzjax import brax_compat
+
+    brax_compat.install()
     entry = _entry(name)
     if entry.task:
         from rzjax import tasks
 
         return tasks.make(name, **overrides)
-    module, cls = entry.target.split(":")
-    return getattr(importlib.import_module(module), cls)(**{**dict(entry.defaults), **overrides})
+    return toy_class(name)(**{**dict(entry.defaults), **overrides})
 
 
 def ppo_config(name: str, **overrides: Any) -> PPOConfig:

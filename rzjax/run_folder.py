@@ -92,7 +92,10 @@ def checkpoint_complete(path: str) -> bool:
 def newest_good_checkpoint(ckpt_dir: str, log=print) -> tuple[str | None, int]:
     """(path, step) of the newest complete checkpoint that loads; older ones are tried in turn
     and every skipped one is reported through ``log``. (None, 0) if there is none."""
-    from brax.training import checkpoint as brax_ckpt
+    from rzjax import quiet_imports
+
+    with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+        from brax.training import checkpoint as brax_ckpt
 
     if not os.path.isdir(ckpt_dir):
         return None, 0

@@ -64,7 +64,9 @@ class _EvalSchedule:
 
         self.config, self.env, self.episode_length = config, env, episode_length
         self.callbacks, self.offset, self.fresh = callbacks, run.start_step, run.restore is None
-        self.eval_key = jax.random.PRNGKey(10_000 + config.seed)
+        from rzjax.evaluate import EPOCH_EVAL_KEY_OFFSET
+
+        self.eval_key = jax.random.PRNGKey(EPOCH_EVAL_KEY_OFFSET + config.seed)
         self.rows: list[dict[str, float]] = []
         self.t0 = time.time()
         self._evaluator = None
@@ -148,10 +150,12 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     Non-finite losses or parameters raise ``NonFiniteTrainingError`` before ``on_params``.
     """
     import jax
-    from brax.training.agents.ppo import train as ppo_train
 
-    from rzjax import brax_compat
-    from rzjax.evaluate import make_evaluator, summarize
+    from rzjax import brax_compat, quiet_imports
+
+    with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+        from brax.training.agents.ppo import train as ppo_train
+    from rzjax.evaluate import FINAL_EVAL_KEY_OFFSET, make_evaluator, summarize
     from rzjax.reward.config import describe
 
     brax_compat.install()
@@ -197,7 +201,8 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     final: dict[str, float] = {}
     if config.evaluate:
         final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
-        final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
+        final_key = jax.random.PRNGKey(FINAL_EVAL_KEY_OFFSET + config.seed)
+        final = summarize(final_eval(params, final_key))
     final.update(wall_s=wall, steps=float(offset + remaining), eval_envs=config.final_eval_envs)
     result = TrainResult(make_policy, params, schedule.rows, final)
     for cb in callbacks:

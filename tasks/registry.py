@@ -32,7 +32,14 @@ def default_config(name: str) -> Any:
 
 
 def make(name: str, **overrides: Any):
-    """Build task ``name``; keyword overrides replace fields of its config (typos raise)."""
+    """Build task ``name``; keyword overrides replace fields of its config (typos raise).
+
+    It also readies JAX for Brax's trainers (``rzjax.brax_compat.install``): the task trains
+    with a plain ``brax.training.agents.ppo.train`` too.
+    """
+    from rzjax import brax_compat
+
+    brax_compat.install()
     cls = task_class(name)
     base = cls.config_class()
     valid = {f.name for f in dataclasses.fields(base)}

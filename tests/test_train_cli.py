@@ -14,7 +14,7 @@ from rzjax.plots import mean_std_curve, plot_compare
 SMALL = [
     "--task", "point_mass", "--reward", "dense+zero", "--clip", "tiny-random",
     "--resolution", "32", "--num-envs", "8", "--num-minibatches", "4", "--unroll-length", "5",
-    "--num-evals", "3", "--epoch-eval-envs", "4", "--eval-envs", "4", "--hidden", "16", "16",
+    "--num-evals", "3", "--eval-envs", "4", "--final-eval-envs", "4", "--hidden", "16", "16",
     "--updates-per-batch", "2", "--no-progress",
 ]
 

@@ -46,19 +46,64 @@ def _resolve_local(src: str, allow_pickle: bool) -> str:
     raise FileNotFoundError(f"checkpoint not found: {src}")
 
 
+HUB_TIMEOUT_S = 5.0  # the one probe request: an unreachable hub fails in seconds, not minutes
+_OFFLINE_VARS = ("HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE")
+
+
+class HubUnavailableError(OSError):
+    """The hub cannot give a file (offline, unreachable, or it refused); ``reason`` says why."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+def hub_offline() -> bool:
+    """Whether ``HF_HUB_OFFLINE`` (or ``TRANSFORMERS_OFFLINE``) is set, read now."""
+    return any(os.environ.get(v, "").strip().lower() in ("1", "true", "yes", "on")
+               for v in _OFFLINE_VARS)
+
+
+def hub_unreachable(repo_id: str, filename: str, revision: str | None = None) -> str | None:
+    """None if one HEAD request for the file (no retries, ``HUB_TIMEOUT_S``) is answered,
+    else why not, in one line."""
+    from huggingface_hub import get_hf_file_metadata, hf_hub_url
+
+    try:
+        get_hf_file_metadata(hf_hub_url(repo_id, filename, revision=revision),
+                             timeout=HUB_TIMEOUT_S)
+    except Exception as e:  # hub errors are many types (DNS, HTTP, gated, not found)
+        return f"{type(e).__name__}: {e}"
+    return None
+
+
 def download(repo_id: str, filename: str, revision: str | None = None) -> str:
-    """Fetch `filename` and any side files (configs, tokenizer) of `repo_id`; returns its path."""
+    """Fetch `filename` and any side files (configs, tokenizer) of `repo_id`; returns its path.
+
+    The hub cache comes first. Otherwise, unless HF_HUB_OFFLINE is set, one probe request
+    (``hub_unreachable``) decides whether to download at all: huggingface_hub's own download
+    retries an unreachable hub for ~25 s. ``HubUnavailableError`` says why it failed.
+    """
     from huggingface_hub import hf_hub_download
 
     try:
-        path = hf_hub_download(repo_id, filename, revision=revision)
-    except Exception as e:  # hub errors are many types (HTTP, offline, gated, not found)
-        raise OSError(f"downloading {filename} from huggingface.co/{repo_id} (revision "
-                      f"{revision or 'main'}) failed: {type(e).__name__}: {e}; check the repo, "
-                      "--filename, --revision and the network") from e
-    for side in ("config.json", "open_clip_config.json", *TOKENIZER_FILES[:3]):
+        path = hf_hub_download(repo_id, filename, revision=revision, local_files_only=True)
+        cached = True
+    except Exception:  # not in the hub cache
+        cached = False
+        if hub_offline():
+            raise HubUnavailableError("HF_HUB_OFFLINE is set and the hub cache does not hold "
+                                      "it") from None
+        reason = hub_unreachable(repo_id, filename, revision)
+        if reason is not None:
+            raise HubUnavailableError(reason) from None
         try:
-            hf_hub_download(repo_id, side, revision=revision)
+            path = hf_hub_download(repo_id, filename, revision=revision)
+        except Exception as e:
+            raise HubUnavailableError(f"{type(e).__name__}: {e}") from e
+    for side in ("config.json", "open_clip_config.json", *TOKENIZER_FILES[:3]):
+        try:  # with the weights cached, only cached side files (no retries against the hub)
+            hf_hub_download(repo_id, side, revision=revision, local_files_only=cached)
         except Exception:  # side files are optional; the bundled vocabulary is the fallback
             continue
     return path
@@ -72,7 +117,12 @@ def convert(src: str, out: str, *, name: str | None = None, activation: str | No
     if src.startswith(HF_PREFIX):
         repo_id = src[len(HF_PREFIX):]
         filename = filename or WEIGHT_FILES[0]
-        path = download(repo_id, filename, revision)
+        try:
+            path = download(repo_id, filename, revision)
+        except HubUnavailableError as e:
+            raise OSError(f"downloading {filename} from huggingface.co/{repo_id} (revision "
+                          f"{revision or 'main'}) failed: {e.reason}; check the repo, "
+                          "--filename, --revision and the network") from e
         source.update(repo_id=repo_id, filename=filename, revision=revision or "main")
     else:
         path = _resolve_local(src, allow_pickle)

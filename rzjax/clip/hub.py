@@ -26,7 +26,16 @@ class LoadedCLIP(NamedTuple):
 
 
 class WeightsUnavailableError(UserError, RuntimeError):
-    """Weights are neither cached nor downloadable; the message says what to run where."""
+    """Weights are neither cached nor downloadable; the message says what to run where.
+
+    ``model``, ``target`` (the cache folder the converted weights belong in), ``repo_id`` and
+    ``reason`` let a command line word the fix with its own flags.
+    """
+
+    def __init__(self, message: str, *, model: str = "", target: str = "",
+                 repo_id: str = "", reason: str = ""):
+        super().__init__(message)
+        self.model, self.target, self.repo_id, self.reason = model, target, repo_id, reason
 
 
 def cache_root(cache_dir: str | None = None) -> str:
@@ -76,18 +85,18 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
     try:
         path = download(repo_id, filename, revision)
     except Exception as e:
+        reason = getattr(e, "reason", None) or f"{type(e).__name__}: {e}"
         rev = f" --revision {revision}" if revision else ""
+        folder = os.path.basename(target)
         raise WeightsUnavailableError(
-            f"CLIP {name}: no converted copy in {target}, and downloading {filename} from "
-            f"huggingface.co/{repo_id} (revision {revision or 'main'}) failed: "
-            f"{type(e).__name__}: {e}\n"
-            f"On a machine with network access run:\n"
-            f"    python -m rzjax.clip.convert hf://{repo_id} --filename {filename}{rev} "
-            f"--name {name} --out {os.path.basename(target)}\n"
-            f"then copy the folder {os.path.basename(target)} to {target} on this machine "
-            f"(or set RZJAX_CACHE_DIR so that $RZJAX_CACHE_DIR/clip/{os.path.basename(target)} "
-            f"is that folder)."
-        ) from e
+            f"CLIP {name}: not converted in {target} and not downloadable from "
+            f"huggingface.co/{repo_id} ({reason}).\n"
+            f"On a machine with network access run `python -m rzjax.clip.convert hf://{repo_id} "
+            f"--filename {filename}{rev} --name {name} --out {folder}` and copy that folder to "
+            f"the path above on this machine (docs/clip.md); without weights, "
+            f'rzjax.clip.load("tiny-random") (random weights) or '
+            f'RewardZeroConfig(potential="oracle") need no download.',
+            model=name, target=target, repo_id=repo_id, reason=reason) from e
     os.makedirs(os.path.dirname(target), exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=".converting-", dir=os.path.dirname(target))
     try:

@@ -1,10 +1,12 @@
-"""Write a stack of frames to MP4 (OpenCV, mp4v) or GIF (Pillow) on the host."""
+"""Write a stack of frames to MP4 (OpenCV, mp4v) or GIF (Pillow) on the host, atomically."""
 
 from __future__ import annotations
 
 import pathlib
 
 import numpy as np
+
+from rzjax.atomic import atomic_path
 
 
 def _as_frames(frames) -> np.ndarray:
@@ -26,8 +28,8 @@ def _as_frames(frames) -> np.ndarray:
 
 
 def write_video(frames, path, fps: int = 20) -> pathlib.Path:
-    """Write frames (uint8 or float in [0, 1], RGB) to `path`: .mp4 via OpenCV's mp4v codec,
-    .gif via Pillow (OpenCV cannot write GIF). Returns the path (host)."""
+    """Write frames (uint8 or float in [0, 1], RGB) to `path` atomically: .mp4 via OpenCV's
+    mp4v codec, .gif via Pillow (OpenCV cannot write GIF). Returns the path (host)."""
     path = pathlib.Path(path)
     suffix = path.suffix.lower()
     if suffix not in (".mp4", ".gif"):
@@ -36,18 +38,24 @@ def write_video(frames, path, fps: int = 20) -> pathlib.Path:
         raise ValueError(f"fps must be positive, got {fps}")
     arr = _as_frames(frames)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".gif":
-        from PIL import Image
+    # Through a temp file + rename (rzjax.atomic): a reader never sees half a video.
+    with atomic_path(path) as tmp:
+        if suffix == ".gif":
+            from PIL import Image
 
-        images = [Image.fromarray(f) for f in arr]
-        images[0].save(
-            path, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0
-        )
-        return path
+            images = [Image.fromarray(f) for f in arr]
+            images[0].save(tmp, save_all=True, append_images=images[1:],
+                           duration=int(round(1000 / fps)), loop=0)
+        else:
+            _write_mp4(arr, tmp, fps)
+    return path
+
+
+def _write_mp4(arr: np.ndarray, path: str, fps: int) -> None:
     import cv2
 
     h, w = arr.shape[1:3]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
     if not writer.isOpened():
         raise RuntimeError(f"OpenCV could not open an mp4v writer for {path}")
     try:
@@ -55,4 +63,3 @@ def write_video(frames, path, fps: int = 20) -> pathlib.Path:
             writer.write(np.ascontiguousarray(f[..., ::-1]))  # OpenCV wants BGR
     finally:
         writer.release()
-    return path

@@ -5,11 +5,14 @@
 are in ``rzjax.reward.potentials`` (Phi) and ``rzjax.reward.shaping`` (R from Phi).
 """
 
-from rzjax.reward import potentials, shaping
-from rzjax.reward.config import RewardZeroConfig, describe
-from rzjax.reward.embedder import ClipEmbedder, Embedder
-from rzjax.reward.reward_zero import RewardZero, UnshapedEval
-from rzjax.reward.wrapper import METRIC_KEYS, RewardZeroEnv, strip_reward_zero
+from rzjax import quiet_imports
+
+with quiet_imports.quiet():  # brax imports mujoco.mjx, which prints optional-backend notices
+    from rzjax.reward import potentials, shaping
+    from rzjax.reward.config import RewardZeroConfig, describe
+    from rzjax.reward.embedder import ClipEmbedder, Embedder
+    from rzjax.reward.reward_zero import RewardZero, UnshapedEval
+    from rzjax.reward.wrapper import METRIC_KEYS, RewardZeroEnv, strip_reward_zero
 
 __all__ = [
     "METRIC_KEYS",

@@ -43,9 +43,13 @@ class PointMass(Env):
     goal = "the dot is at the right edge of the image"
 
     def __init__(self, target=(0.3, 0.0), n_substeps: int = 5, physics: str = "mjx",
-                 terminate_on_success: bool = False):
+                 terminate_on_success: bool = False, episode_length: int = 50):
         if physics not in ("mjx", "euler"):
             raise ValueError(f"physics={physics!r}; valid: 'mjx', 'euler'")
+        if isinstance(episode_length, bool) or not isinstance(episode_length, int) \
+                or episode_length < 1:
+            raise ValueError(f"episode_length={episode_length!r} must be an int >= 1")
+        self._episode_length = episode_length
         self._mj_model = mujoco.MjModel.from_xml_string(_XML)
         self._mjx_model = mjx.put_model(self._mj_model)
         self._target = jnp.asarray(target, jnp.float32)
@@ -63,7 +67,7 @@ class PointMass(Env):
     @property
     def episode_length(self) -> int:
         """Control steps per episode."""
-        return 50
+        return self._episode_length
 
     @property
     def observation_size(self) -> int:
