@@ -6,7 +6,7 @@ source is picked by a traced flag, so both share one compilation). A task passes
 oracle succeeds (ManiSkill's success at any step of the episode) on >= 90% of the seeds.
 
     python bench/oracle_success.py                      # all tasks, 100 seeds
-    python bench/oracle_success.py --tasks push_cube --seeds 20
+    python bench/oracle_success.py --tasks push_cube --num-seeds 20
     python bench/oracle_success.py --quick              # CPU smoke test (8 seeds)
 
 Writes results/oracle_success/{results.csv,results.json} and prints a table.
@@ -32,8 +32,9 @@ def _parse():
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="8 seeds (CPU smoke test)")
-    ap.add_argument("--tasks", default="", help="comma list (default: all registered tasks)")
-    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--tasks", nargs="+", default=[],
+                    help="task names, space- or comma-separated (default: all registered tasks)")
+    ap.add_argument("--num-seeds", type=int, default=100, help="episodes per task")
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--set", default="", metavar="K=V,...",
                     help="task config overrides for every task, e.g. ls_iterations=4")
@@ -109,9 +110,9 @@ def main() -> int:
     import rzjax.tasks as tasks
 
     if args.quick:
-        args.seeds = 8
-    names = [t for t in args.tasks.split(",") if t] or tasks.names()
-    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+        args.num_seeds = 8
+    names = [t for item in args.tasks for t in item.split(",") if t] or tasks.names()
+    seeds = list(range(args.first_seed, args.first_seed + args.num_seeds))
     overrides = parse_overrides(args.set) if args.set else {}
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     rows = []

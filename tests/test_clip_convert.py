@@ -167,14 +167,18 @@ def test_load_offline_error_names_the_command(tmp_path, monkeypatch):
         raise OSError("We couldn't connect to 'https://huggingface.co'")
 
     monkeypatch.setattr(huggingface_hub, "hf_hub_download", offline)
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
+    monkeypatch.setattr(convert_mod, "hub_unreachable", lambda *a: None)  # the probe answers
     with pytest.raises(clip.WeightsUnavailableError) as err:
         clip.load("ViT-B-16", cache_dir=str(tmp_path), revision="refs/pr/3")
     msg = str(err.value)
+    assert len(msg.splitlines()) == 2 and msg.count("ViT-B-16--timm") == 2  # path + --out name
     assert "python -m rzjax.clip.convert hf://timm/vit_base_patch16_clip_224.openai" in msg
     assert "--revision refs/pr/3" in msg and "--name ViT-B-16" in msg
     target = tmp_path / ("ViT-B-16--timm--vit_base_patch16_clip_224.openai--refs_pr_3"
                          "--open_clip_model")
     assert str(target) in msg and "couldn't connect" in msg
+    assert err.value.model == "ViT-B-16" and err.value.target == str(target)
     with pytest.raises(ValueError, match="the random-weight fixture is 'tiny-random'"):
         clip.load("tiny")
     with pytest.raises(ValueError, match="valid names"):

@@ -24,9 +24,9 @@ def run(argv, capsys):
 @pytest.mark.parametrize(
     "argv, names",
     [
-        (["--seeds", "1"], ["--seeds 1", "--seeds 2 or more"]),
-        (["--seeds", "-3"], ["--seeds -3", "at least 2"]),
-        (["--seeds", "many"], ["--seeds", "invalid int value", "--help"]),
+        (["--num-seeds", "1"], ["--num-seeds 1", "--num-seeds 2 or more"]),
+        (["--num-seeds", "-3"], ["--num-seeds -3", "at least 2"]),
+        (["--num-seeds", "many"], ["--num-seeds", "invalid int value", "--help"]),
         (["--bootstrap", "10"], ["--bootstrap 10", "--bootstrap 100 or more"]),
         (["--bootstrap", "x"], ["--bootstrap", "invalid int value"]),
         (["--alphas", "0.7,abc"], ["--alphas", "'abc' is not a number", "e.g. --alphas"]),
@@ -58,8 +58,8 @@ def test_out_on_a_file_is_one_line(tmp_path, capsys):
 
 
 def test_debug_shows_the_traceback(capsys, monkeypatch):
-    with pytest.raises(UsageError, match="--seeds 1"):
-        main(["--seeds", "1", "--debug"])
+    with pytest.raises(UsageError, match="--num-seeds 1"):
+        main(["--num-seeds", "1", "--debug"])
     monkeypatch.setenv("RZJAX_DEBUG", "1")
     with pytest.raises(UsageError, match="--bootstrap 5"):
         main(["--bootstrap", "5"])

@@ -200,4 +200,5 @@ def test_missing_weights_offline_names_the_fetch_command(tmp_path):
     folder = "ViT-B-32--timm--vit_base_patch32_clip_224.openai--main--open_clip_model"
     assert (f"python -m rzjax.clip.convert hf://{REPO} --filename open_clip_model.safetensors "
             f"--name ViT-B-32 --out {folder}") in msg, msg
-    assert f"to {tmp_path / 'rzjax-cache' / 'clip' / folder} on this machine" in msg, msg
+    assert f"not converted in {tmp_path / 'rzjax-cache' / 'clip' / folder} " in msg, msg
+    assert "HF_HUB_OFFLINE is set" in msg and len(msg.splitlines()) == 2, msg

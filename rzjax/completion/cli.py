@@ -45,8 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"CLIP model (ViT-B-32 default; {RANDOM_FIXTURE} = random-weight test fixture)",
     )
     p.add_argument("--clip-cache-dir", default=None, help="where converted CLIP weights live")
-    p.add_argument("--dtype", default="float32", choices=("float32", "bfloat16", "auto"))
-    p.add_argument("--tasks", default=",".join(TASK_ORDER), help="comma-separated task names")
+    p.add_argument("--clip-dtype", default="float32", choices=("float32", "bfloat16", "auto"),
+                   help="CLIP compute dtype (auto: bfloat16 on GPU)")
+    p.add_argument("--tasks", nargs="+", default=list(TASK_ORDER),
+                   help="task names, space- or comma-separated")
     p.add_argument(
         "--skip-missing-tasks",
         action="store_true",
@@ -59,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
         "states (minutes of compile on a CPU)",
     )
     p.add_argument(
-        "--seeds",
+        "--num-seeds",
         type=int,
         default=None,
         help="run the seeded variant with N episodes per task (>= 2; rolled out live, slow on a "
@@ -163,14 +165,19 @@ def _clip_name(a: argparse.Namespace) -> str:
     return name
 
 
+def task_names(items) -> list[str]:
+    """``--tasks`` values, space- or comma-separated (as every rzjax command takes them)."""
+    return [t.strip() for item in items for t in item.split(",") if t.strip()]
+
+
 def _validate(a: argparse.Namespace) -> dict:
     """Every flag checked up front (before any model or task loads) -> BenchConfig fields."""
     import rzjax.tasks as tasks
 
-    if a.seeds is not None and a.seeds < 2:
+    if a.num_seeds is not None and a.num_seeds < 2:
         raise UsageError(
-            f"--seeds {a.seeds}: the seeded variant needs at least 2 episodes per task; pass "
-            "--seeds 2 or more, or leave it out for the paper table only"
+            f"--num-seeds {a.num_seeds}: the seeded variant needs at least 2 episodes per task; "
+            "pass --num-seeds 2 or more, or leave it out for the paper table only"
         )
     if a.bootstrap is not None and a.bootstrap < 100:
         raise UsageError(
@@ -197,7 +204,7 @@ def _validate(a: argparse.Namespace) -> dict:
     writable = next(p for p in (out, *out.parents) if p.exists())
     if not os.access(writable, os.W_OK):
         raise UsageError(f"--out {a.out}: {writable} is not writable; pass a folder you can write")
-    names = [t.strip() for t in a.tasks.split(",") if t.strip()]
+    names = task_names(a.tasks)
     unknown = [t for t in names if t not in tasks.names()]
     if unknown or not names:
         raise UsageError(f"--tasks: unknown {unknown or 'empty'}; valid: {','.join(TASK_ORDER)}")
@@ -207,10 +214,10 @@ def _validate(a: argparse.Namespace) -> dict:
             raise UsageError(f"--baseline-prompt expects TASK=SENTENCE, got {item!r}")
         t, s = item.split("=", 1)
         baselines.append((t.strip(), s.strip()))
-    run_seeded = a.seeds is not None and not a.no_seeded
+    run_seeded = a.num_seeds is not None and not a.no_seeded
     return dict(
         tasks=tuple(dict.fromkeys(names)),
-        **({"seeds": a.seeds} if a.seeds is not None else {}),
+        **({"seeds": a.num_seeds} if a.num_seeds is not None else {}),
         n_seeded_stages=a.stages,
         run_seeded=run_seeded,
         alphas=_alphas("--alphas", a.alphas),
@@ -292,7 +299,7 @@ def _run(a: argparse.Namespace) -> int:
     captioner = _import("--captioner", a.captioner) if a.captioner else None
     text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
     t0 = time.perf_counter()
-    embedder = load_embedder(clip_name, a.clip_cache_dir, a.dtype)  # fail fast on missing weights
+    embedder = load_embedder(clip_name, a.clip_cache_dir, a.clip_dtype)  # fails fast if no weights
     print(f"[{PROG}] image/text model: {embedder.name}")
     handles, missing = _available_tasks(fields["tasks"], a.skip_missing_tasks, 224, 224)
     if not handles:
