@@ -72,7 +72,7 @@ def test_missing_weights_exit_2_with_fetch_command(tmp_path, monkeypatch, capsys
     code = train_cli.main(["--task", "point_mass", "--clip", "ViT-B-32", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2
-    assert "python -m rzjax.clip.convert" in err
+    assert "--clip tiny-random" in err and "--potential oracle" in err
 
 
 def test_compare_plot_mean_std(tmp_path):
