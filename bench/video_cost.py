@@ -44,7 +44,6 @@ def main(argv=None) -> int:
     make_policy = make_policy_factory(network_factory, env.observation_size, env.action_size,
                                       ppo.normalize_observations)
     from brax.training.acme import running_statistics
-    from brax.training.agents.ppo import networks as ppo_networks
 
     nets = network_factory(env.observation_size, env.action_size,
                            preprocess_observations_fn=running_statistics.normalize)
@@ -52,7 +51,6 @@ def main(argv=None) -> int:
     params = (running_statistics.init_state(jax.ShapeDtypeStruct((env.observation_size,),
                                                                  jax.numpy.float32)),
               nets.policy_network.init(key), nets.value_network.init(key))
-    del ppo_networks
     for size in args.sizes:
         rollout = videos.make_rollout(env, make_policy, videos.reward_render_fn(env, size),
                                       args.episodes)

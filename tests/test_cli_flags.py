@@ -121,6 +121,7 @@ def test_flag_names_mean_the_same_in_every_command():
     completion = completion_cli.build_parser()
     assert {"--eval-envs", "--final-eval-envs", "--seeds", "--clip-dtype"} <= _options(train)
     assert {"--eval-envs", "--seed", "--out"} <= _options(evaluate)
+    assert all(a.help for a in evaluate._actions)
     assert {"--tasks", "--clip-dtype", "--num-seeds"} <= _options(completion)
     assert "--dtype" not in _options(completion)
     args = completion.parse_args(["--tasks", "push_cube", "stack_cube,open_drawer"])

@@ -23,7 +23,7 @@ META = {"task": "point_mass", "reward": "dense", "seed": 0, "ppo": {"num_timeste
         "learning_rate": 3e-4}, "reward_zero": None, "task_overrides": {}, "clip": "ViT-B-32",
         "goal": ["g"]}
 SMALL = ["--task", "point_mass", "--reward", "dense", "--num-envs", "8", "--num-minibatches",
-         "4", "--unroll-length", "5", "--num-evals", "3", "--no-progress"]
+         "4", "--unroll-length", "5", "--num-evals", "3", "--no-progress", "--no-video"]
 
 
 def _save(ckpt_dir, step):

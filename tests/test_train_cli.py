@@ -15,7 +15,7 @@ SMALL = [
     "--task", "point_mass", "--reward", "dense+zero", "--clip", "tiny-random",
     "--resolution", "32", "--num-envs", "8", "--num-minibatches", "4", "--unroll-length", "5",
     "--num-evals", "3", "--eval-envs", "4", "--final-eval-envs", "4", "--hidden", "16", "16",
-    "--updates-per-batch", "2", "--no-progress",
+    "--updates-per-batch", "2", "--no-progress", "--no-video",
 ]
 
 
@@ -32,6 +32,7 @@ def test_cli_smoke_run_and_resume(tmp_path, capsys):
                  "training_dynamics.png"):
         assert os.path.exists(os.path.join(run, name)), name
     assert any(f.startswith("events") for f in os.listdir(os.path.join(run, "tb")))
+    assert not os.path.exists(os.path.join(run, "videos"))  # --no-video: off with one flag
     ckpts = sorted(os.listdir(os.path.join(run, "checkpoints")))
     assert ckpts and int(ckpts[-1]) >= 2000
     with open(os.path.join(run, "metrics.csv")) as f:

@@ -37,7 +37,8 @@ class PointMass(Env):
     ``physics="mjx"`` steps with ``mjx.step``; ``physics="euler"`` integrates the same dynamics
     (mass 0.1, damping 2) analytically inside the ``mjx.Data``, which compiles in a fraction of
     the time (CPU tests). As in the rzjax tasks, success ends the episode only with
-    ``terminate_on_success=True`` (Brax PPO bootstraps nothing after such a ``done``).
+    ``terminate_on_success=True`` (Brax PPO bootstraps nothing after such a ``done``);
+    ``episode_length`` control steps make an episode (``--set task.episode_length=N``).
     """
 
     goal = "the dot is at the right edge of the image"
