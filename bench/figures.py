@@ -7,7 +7,8 @@
 by rzjax's in-graph renderer at CLIP's input size with the task's ground-truth progress, beside
 a learning curve: evaluation success_once against env steps, read from ``--learning`` (a
 bench/learning.py output folder with ``runs/*.json``, a run folder's ``metrics.csv``, or a
-``results.csv`` summary, whose steps-to-50/80/90 % and final success are drawn as milestones).
+``results.csv`` summary, whose steps-to-50/80/90 % and final success of each complete one-seed
+row are drawn as milestones).
 
 ``notebooks``: runs each notebook the way tests/test_notebooks.py does (a fresh kernel, SMALL
 sizes: tiny models and the random-weight CLIP fixture, labelled as such in its plots) and keeps
@@ -29,6 +30,10 @@ import numpy as np
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIGURES = os.path.join(REPO, "docs", "figures")
 DEFAULT_LEARNING = os.path.join(REPO, "docs", "learning", "diagnosis_h200", "results.csv")
+# docs/learning/README.md's names for the variants of the diagnosis run
+VARIANT_LABELS = {"resets": "fresh initial states every epoch (the default)",
+                  "normal": "+ state-independent log-std head",
+                  "term": "success ends the episode (ManiSkill)"}
 NOTEBOOKS = ("01_quickstart", "02_completion_sense", "03_training",
              "04_reward_in_your_brax_env")
 
@@ -90,33 +95,34 @@ def learning_series(path: str) -> tuple[list[tuple[str, np.ndarray, np.ndarray]]
         table = list(csv.DictReader(f))
     series = []
     for row in table:
-        if row["task"] != "push_cube":
+        # one seed run to its end: a milestone of a multi-seed mean mixes the seeds
+        if row["task"] != "push_cube" or row["complete"] != "True" or row["seeds"] != "1":
             continue
         pts = [(0.0, 0.0)] + [(float(row[f"steps_to_{t}"]), t / 100) for t in (50, 80, 90)
                               if row[f"steps_to_{t}"] not in ("", "nan")]
         pts.append((float(row["steps"]), float(row["success_once"])))
         x, y = (np.array(v) for v in zip(*sorted(pts), strict=True))
-        series.append((row["variant"], x, y))
+        series.append((VARIANT_LABELS.get(row["variant"], row["variant"]), x, y))
     card = table[0]["card"] if table else ""
     return series, f"{card}, bench/learning.py", True
 
 
-def readme_figure(out: str, learning: str, size: int = 224, count: int = 5) -> str:
+def readme_figure(out: str, learning: str, size: int = 224, count: int = 4) -> str:
     """The README picture: the reward's frames along an episode beside a learning curve."""
     from matplotlib.figure import Figure
 
     frames, steps, progress, goal = oracle_frames("push_cube", size, count)
     series, source, milestones = learning_series(learning)
-    fig = Figure(figsize=(13, 3.3))
-    grid = fig.add_gridspec(1, count + 3)
+    fig = Figure(figsize=(13, 3.4))
+    grid = fig.add_gridspec(1, count + 2, width_ratios=[1] * count + [1.4, 1.4])
     for i in range(count):
         ax = fig.add_subplot(grid[0, i])
         ax.imshow(frames[i])
         ax.set_title(f"step {steps[i]}: progress {progress[i]:.2f}", fontsize=8)
         ax.axis("off")
-    fig.text(0.01, 0.02, f"What the reward sees ({size}x{size}, rzjax's renderer): a scripted "
-             f"PushCube episode; goal {goal!r}", fontsize=8)
-    ax = fig.add_subplot(grid[0, count + 0:])
+    fig.text(0.01, 0.03, f"What the reward sees ({size}x{size}, rzjax's in-graph renderer): a "
+             f"scripted PushCube episode, goal {goal!r}, ground-truth progress", fontsize=8)
+    ax = fig.add_subplot(grid[0, count:])
     for label, x, y in series:
         ax.plot(x / 1e6, y, marker="o" if milestones else None, ms=3, label=label)
     ax.set_xlabel("env steps (millions)", fontsize=8)
@@ -124,9 +130,9 @@ def readme_figure(out: str, learning: str, size: int = 224, count: int = 5) -> s
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.tick_params(labelsize=7)
-    kind = "steps to 50/80/90 % and final" if milestones else "every evaluation"
-    ax.set_title(f"PPO on push_cube, dense reward ({kind}; {source})", fontsize=8)
-    ax.legend(fontsize=6, loc="lower right")
+    kind = "first evaluation at 50/80/90 %, final" if milestones else "every evaluation"
+    ax.set_title(f"PPO on push_cube, dense reward\n({kind}; {source})", fontsize=8)
+    ax.legend(fontsize=7, loc="center right")
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     from rzjax.atomic import atomic_path
 

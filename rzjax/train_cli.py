@@ -30,6 +30,7 @@ __all__ = ["PROG", "build_parser", "experiment_configs", "finite_float", "main",
 # How run-folder messages name their fixes here (the library speaks Python: overwrite=True).
 FLAG_NAMES = OptionNames(out="--out", resume="--resume", overwrite="--overwrite")
 CPU_ENVS = 128  # more envs on a CPU: a note (a CPU gets no faster per env step)
+CPU_VIDEO_SIDE = 64  # larger MJX-task videos on a CPU: a note (~1 s a frame at 224 px)
 
 
 def experiment_configs(args: argparse.Namespace) -> list[ExperimentConfig]:
@@ -199,6 +200,14 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     clip_run = next((c for c in configs if c.uses_clip), None)
     if video_size is None and clip is not None and clip_run is not None:  # what CLIP sees
         video_size = clip_run.reward.resolution or clip.config.image_size
+    from rzjax.videos import frame_settings
+
+    side = frame_settings(first.reward, video_size)[0]
+    if (jax.default_backend() == "cpu" and first.task != "point_mass" and not args.no_video
+            and side > CPU_VIDEO_SIDE):
+        print(f"note: the end-of-run video renders {args.video_episodes} episodes at {side} px: "
+              f"minutes on a CPU (docs/training.md); --video-size 64 or --no-video for less",
+              file=sys.stderr)
     results: dict[str, list] = {m: [] for m in modes_run}
     for config, (folder, start) in zip(configs, starts, strict=True):
         ckpt = cbs.Checkpointer(os.path.join(folder, "checkpoints"))
