@@ -41,7 +41,7 @@ def test_learning_milestones_from_a_results_summary():
     assert len(series) >= 3  # the push_cube variants of the diagnosis run
     for label, x, y in series:
         assert x[0] == 0 and y[0] == 0 and np.all(np.diff(x) >= 0), label
-        assert np.all((0 <= y) & (y <= 1))
+        assert np.all((y >= 0) & (y <= 1))
     resets = next(s for s in series if s[0] == figures.VARIANT_LABELS["resets"])
     assert resets[2][-1] == pytest.approx(0.955, abs=1e-3)  # README's push_cube row
 
