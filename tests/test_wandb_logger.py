@@ -36,6 +36,8 @@ def test_offline_run_records_config_rows_and_summary(tmp_path, monkeypatch):
     for row in ROWS:
         logger.on_eval(row)
     logger.on_end(TrainResult(None, None, ROWS, {"success_once": 0.75, "wall_s": 2.0}))
+    assert wandb.run is None  # finished
+    wandb.teardown()  # waits for W&B's writer process, as its exit hook does at process end
     files = glob.glob(str(run_dir / "wandb" / "offline-run-*" / "*.wandb"))
     assert len(files) == 1 and os.path.getsize(files[0]) > 0
     # the offline record log holds what was logged (wandb ships no Python reader for it)
@@ -43,7 +45,6 @@ def test_offline_run_records_config_rows_and_summary(tmp_path, monkeypatch):
     for logged in (b"eval/success_once", b"training/total_loss", b"final/success_once",
                    b"0.75", b"point_mass_dense_seed3", b"rzjax-test"):
         assert logged in data, logged
-    assert wandb.run is None  # finished
 
 
 def test_without_wandb_the_logger_names_the_extra(monkeypatch):
