@@ -104,7 +104,10 @@ def checkpoint_complete(path: str) -> bool:
 def newest_good_checkpoint(ckpt_dir: str, log=print) -> tuple[str | None, int]:
     """(path, step) of the newest complete checkpoint that loads; older ones are tried in turn
     and every skipped one is reported through ``log``. (None, 0) if there is none."""
-    from brax.training import checkpoint as brax_ckpt
+    from rzjax import quiet_imports
+
+    with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+        from brax.training import checkpoint as brax_ckpt
 
     if not os.path.isdir(ckpt_dir):
         return None, 0
@@ -256,7 +259,8 @@ def _prepare_claimed(out_dir: str, metadata: dict[str, Any], resume: bool, overw
 def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
     """Write Brax's checkpoint of ``step`` to ``ckpt_dir/<step:012d>`` whole or not at all.
 
-    Brax writes it into a hidden staging folder (orbax's noise contained, ``rzjax.noise``);
+    Brax writes it into a hidden staging folder (orbax's noise contained, ``rzjax.noise``),
+    beside the network config Brax's PPO ``load_policy`` reads (``rzjax.policy``);
     the finished folder is then renamed into place, replacing an older one of that step or a
     link planted under its name (never followed). A failure (a full disk) removes the staging
     folder and raises ``CheckpointWriteError``; the checkpoints already there stay as they were.
@@ -269,6 +273,9 @@ def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
     try:
         with noise.contained():
             brax_ckpt.save(staging, step, params, config)
+        from rzjax.policy import write_ppo_network_config
+
+        write_ppo_network_config(os.path.join(staging, f"{step:012d}"))
         remove(final)
         os.replace(os.path.join(staging, f"{step:012d}"), final)
     except Exception as e:  # orbax and tensorstore raise many types for a failed write

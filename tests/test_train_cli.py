@@ -14,8 +14,8 @@ from rzjax.plots import mean_std_curve, plot_compare
 SMALL = [
     "--task", "point_mass", "--reward", "dense+zero", "--clip", "tiny-random",
     "--resolution", "32", "--num-envs", "8", "--num-minibatches", "4", "--unroll-length", "5",
-    "--num-evals", "3", "--epoch-eval-envs", "4", "--eval-envs", "4", "--hidden", "16", "16",
-    "--updates-per-batch", "2", "--no-progress",
+    "--num-evals", "3", "--eval-envs", "4", "--final-eval-envs", "4", "--hidden", "16", "16",
+    "--updates-per-batch", "2", "--no-progress", "--no-video",
 ]
 
 
@@ -32,6 +32,7 @@ def test_cli_smoke_run_and_resume(tmp_path, capsys):
                  "training_dynamics.png"):
         assert os.path.exists(os.path.join(run, name)), name
     assert any(f.startswith("events") for f in os.listdir(os.path.join(run, "tb")))
+    assert not os.path.exists(os.path.join(run, "videos"))  # --no-video: off with one flag
     ckpts = sorted(os.listdir(os.path.join(run, "checkpoints")))
     assert ckpts and int(ckpts[-1]) >= 2000
     with open(os.path.join(run, "metrics.csv")) as f:
@@ -84,7 +85,7 @@ def test_missing_weights_exit_2_with_fetch_command(tmp_path, monkeypatch, capsys
     code = train_cli.main(["--task", "point_mass", "--clip", "ViT-B-32", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2
-    assert "python -m rzjax.clip.convert" in err
+    assert "--clip tiny-random" in err and "--potential oracle" in err
 
 
 def test_compare_plot_mean_std(tmp_path):
