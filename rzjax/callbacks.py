@@ -1,8 +1,13 @@
 """The callbacks ``python -m rzjax.train`` attaches to ``train``: run folder, checkpoints, bar.
 
 ``RunFolder`` writes metadata.json, metrics.csv, TensorBoard, final.json and the plots of one
-run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders); ``ProgressBar`` shows a
-tqdm bar with the latest success rate. Each works alone, so a notebook can pick any of them.
+run; ``Checkpointer`` saves Brax checkpoints (``<step:012d>`` folders, each renamed into place
+when whole, readable by Brax's PPO ``load_policy`` too); ``ProgressBar`` shows a tqdm bar with
+the latest success rate, ``EvalLines`` one line per evaluation without a bar, ``CompileTime`` how
+long the first epoch spent tracing and compiling; ``VideoRecorder`` (``rzjax.video_callback``)
+films the policy. Each works alone, so a notebook can pick any of them. metadata.json and
+final.json record ``trained_steps`` / ``steps``: the env steps Brax really trained,
+``num_timesteps`` rounded up to whole epochs.
 """
 
 from __future__ import annotations
@@ -16,7 +21,13 @@ from typing import Any
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 from rzjax.run_folder import ResumePoint, atomic_write_json
 
-__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "run_metadata"]
+__all__ = ["Checkpointer", "CompileTime", "EvalLines", "ProgressBar", "RunFolder",
+           "eval_line", "final_line", "run_metadata"]
+
+# jax.monitoring events of tracing, lowering and XLA compilation (jax._src.dispatch).
+COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
+                  "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                  "/jax/core/compile/backend_compile_duration")
 
 
 def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str, Any]:
@@ -29,6 +40,7 @@ def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str
             "reward_model": reward_model, "ppo": dataclasses.asdict(cfg.ppo),
             "reward_zero": dataclasses.asdict(cfg.reward) if cfg.reward is not None else None,
             "task_overrides": dict(cfg.task_overrides), "clip": cfg.clip,
+            "final_eval_envs": cfg.final_eval_envs,
             "goal": list(cfg.goal) or [getattr(env, "goal", "")],
             "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
 
@@ -45,6 +57,7 @@ class RunFolder(Callback):
         self.start = start or ResumePoint(None, 0, [], None)
         self.logger = None
         self.metadata: dict[str, Any] = {}
+        self.requested = 0
         self.tag = ""
 
     def on_start(self, run: RunInfo) -> None:
@@ -52,15 +65,18 @@ class RunFolder(Callback):
         from rzjax.logging_utils import RunLogger
 
         self.tag = run.tag
-        meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None}
+        meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None,
+                "trained_steps": run.end_step}
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
                             "num_timesteps": meta["ppo"]["num_timesteps"],
+                            "trained_steps": run.end_step,
                             "code_version": meta["code_version"], "date": time.strftime("%F %T")})
             meta = {**self.start.metadata, "resumes": resumes,
-                    "resumed_from": self.start.checkpoint}
+                    "resumed_from": self.start.checkpoint, "trained_steps": run.end_step}
         self.metadata = meta
+        self.requested = run.config.ppo.num_timesteps  # this run's ask (a resume may change it)
         os.makedirs(self.out_dir, exist_ok=True)
         atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         header = (f"task={meta['task']} reward={meta['reward']} seed={meta['seed']} "
@@ -72,15 +88,22 @@ class RunFolder(Callback):
         self.logger.log(int(row["step"]), {k: v for k, v in row.items() if k != "step"})
 
     def on_end(self, result: TrainResult) -> None:
-        """Write final.json and the run's plots; close TensorBoard."""
+        """Write final.json and the run's plots; close TensorBoard; release the folder."""
         from rzjax import plots
 
         meta = self.metadata
+        trained = int(result.final_eval.get("steps", meta.get("trained_steps") or 0))
+        if trained != meta.get("trained_steps"):  # the record states what happened
+            self.metadata = meta = {**meta, "trained_steps": trained}
+            atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
-                 "reward": meta["reward"], "seed": meta["seed"]}
+                 "reward": meta["reward"], "seed": meta["seed"],
+                 "num_timesteps": self.requested}
         atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()
+        if self.start.claim is not None:
+            self.start.claim.release()
 
 
 class Checkpointer(Callback):
@@ -93,7 +116,10 @@ class Checkpointer(Callback):
 
     def on_start(self, run: RunInfo) -> None:
         """Build the network config stored beside every checkpoint."""
-        from brax.training import checkpoint as brax_ckpt
+        from rzjax import quiet_imports
+
+        with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+            from brax.training import checkpoint as brax_ckpt
 
         self._config = brax_ckpt.network_config(
             observation_size=run.env.observation_size, action_size=run.env.action_size,
@@ -101,11 +127,99 @@ class Checkpointer(Callback):
             network_factory=run.network_factory)
 
     def on_params(self, step: int, params: Any) -> None:
-        """Save the parameters of ``step``."""
-        from brax.training import checkpoint as brax_ckpt
+        """Save the parameters of ``step`` (whole or not at all; readable by Brax's PPO
+        ``load_policy``; a failure says what is kept)."""
+        from rzjax.run_folder import CheckpointWriteError, save_checkpoint
 
-        brax_ckpt.save(self.ckpt_dir, step, params, self._config)
-        self.last = os.path.join(self.ckpt_dir, f"{step:012d}")
+        try:
+            self.last = save_checkpoint(self.ckpt_dir, step, params, self._config)
+        except CheckpointWriteError as e:
+            kept = f"the newest checkpoint is {self.last}" if self.last else \
+                "no checkpoint of this run was written"
+            raise CheckpointWriteError(f"{e}; the metrics rows up to step {step} are on disk and "
+                                       f"{kept}: free space, then resume the run") from e
+
+
+def eval_line(tag: str, row: dict[str, float]) -> str:
+    """One evaluation row as a log line: step, env steps/s and the three success metrics."""
+    nan = float("nan")
+    return (f"[{tag}] step {int(row['step'])}: sps {row.get('env_steps_per_s', nan):.0f} "
+            f"success_once {row.get('eval/success_once', nan):.3f} "
+            f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
+            f"return {row.get('eval/return', nan):.3f}")
+
+
+def final_line(tag: str, result: TrainResult) -> str:
+    """The final evaluation as a log line."""
+    f = result.final_eval
+    if "success_once" not in f:
+        return f"[{tag}] done ({f.get('wall_s', float('nan')):.0f} s; no final evaluation)"
+    return (f"[{tag}] final ({int(f['eval_envs'])} eval envs): success_once "
+            f"{f['success_once']:.3f} success_at_end {f['success_at_end']:.3f} "
+            f"return {f['return']:.3f}  ({f['wall_s']:.0f} s)")
+
+
+class EvalLines(Callback):
+    """One line per evaluation and one for the final evaluation, through ``log``."""
+
+    def __init__(self, log=print):
+        self.log = log
+        self.tag = ""
+
+    def on_start(self, run: RunInfo) -> None:
+        """Remember the run's tag."""
+        self.tag = run.tag
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """Log the row's headline numbers (the untrained step-0 row too)."""
+        self.log(eval_line(self.tag, row))
+
+    def on_end(self, result: TrainResult) -> None:
+        """Log the final evaluation."""
+        self.log(final_line(self.tag, result))
+
+
+class CompileTime(Callback):
+    """After the first epoch, logs its wall time and how much of it JAX spent tracing,
+    lowering and compiling (``jax.monitoring`` durations; 0 s when the persistent cache
+    held every program)."""
+
+    def __init__(self, log=print):
+        self.log = log
+        self.seconds = 0.0
+        self._t0 = 0.0
+        self._start = 0
+        self._listening = False
+
+    def _listen(self, event: str, duration: float, **_) -> None:
+        if event in COMPILE_EVENTS:
+            self.seconds += duration
+
+    def on_start(self, run: RunInfo) -> None:
+        """Start counting compile time."""
+        import jax
+
+        self._t0, self._start, self.seconds = time.time(), run.start_step, 0.0
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+        self._listening = True
+
+    def on_eval(self, row: dict[str, float]) -> None:
+        """At the first trained row: log the first epoch's time and its compile share."""
+        if self._listening and row["step"] > self._start:
+            self._stop()
+            self.log(f"first epoch: {time.time() - self._t0:.1f} s, of which {self.seconds:.1f}"
+                     " s tracing and compiling (later epochs reuse the compiled programs)")
+
+    def on_end(self, result: TrainResult) -> None:
+        """Stop counting (a run without a trained row)."""
+        self._stop()
+
+    def _stop(self) -> None:
+        if self._listening:
+            import jax
+
+            jax.monitoring.unregister_event_duration_listener(self._listen)
+            self._listening = False
 
 
 class ProgressBar(Callback):
@@ -122,7 +236,8 @@ class ProgressBar(Callback):
         from tqdm import tqdm
 
         self.tag, self.last = run.tag, run.start_step
-        self.bar = tqdm(total=run.config.ppo.num_timesteps, initial=self.last, desc=self.tag,
+        total = run.end_step or run.config.ppo.num_timesteps
+        self.bar = tqdm(total=total, initial=self.last, desc=self.tag,
                         unit="step", unit_scale=True, file=sys.stdout)
 
     def on_eval(self, row: dict[str, float]) -> None:
@@ -134,16 +249,9 @@ class ProgressBar(Callback):
         self.bar.set_postfix(sps=f"{row.get('env_steps_per_s', nan):.0f}",
                              success=f"{row.get('eval/success_once', nan):.2f}")
         if self.lines and step > 0:
-            self.bar.write(
-                f"[{self.tag}] step {step}: sps {row.get('env_steps_per_s', nan):.0f} "
-                f"success_once {row.get('eval/success_once', nan):.3f} "
-                f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
-                f"return {row.get('eval/return', nan):.3f}")
+            self.bar.write(eval_line(self.tag, row))
 
     def on_end(self, result: TrainResult) -> None:
         """Close the bar and print the final evaluation."""
         self.bar.close()
-        f = result.final_eval
-        print(f"[{self.tag}] final ({int(f['eval_envs'])} eval envs): success_once "
-              f"{f['success_once']:.3f} success_at_end {f['success_at_end']:.3f} "
-              f"return {f['return']:.3f}  ({f['wall_s']:.0f} s)")
+        print(final_line(self.tag, result))

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 from typing import Any, NamedTuple
 
 from rzjax.ppo_config import PPOConfig
 
-__all__ = ["make", "names", "ppo_config", "task_targets"]
+__all__ = ["check_overrides", "make", "names", "ppo_config", "task_targets", "toy_class",
+           "toy_defaults"]
 
 
 class _Entry(NamedTuple):
@@ -103,15 +105,61 @@ def task_targets() -> dict[str, str]:
     return {name: e.target for name, e in _ENVS.items() if e.task}
 
 
+def toy_class(name: str) -> type:
+    """The class of a toy env (one that is not an rzjax task, e.g. point_mass)."""
+    entry = _entry(name)
+    if entry.task:
+        raise ValueError(f"{name!r} is an rzjax task (rzjax.tasks.task_class), not a toy")
+    module, cls = entry.target.split(":")
+    return getattr(importlib.import_module(module), cls)
+
+
+def toy_defaults(name: str) -> dict[str, Any]:
+    """The keyword arguments a toy env is built with: its constructor's defaults, then ours."""
+    params = inspect.signature(toy_class(name)).parameters.values()
+    return {**{p.name: p.default for p in params if p.default is not p.empty},
+            **dict(_entry(name).defaults)}
+
+
 def make(name: str, **overrides: Any) -> Any:
-    """The env ``name``; keyword overrides replace fields of a task's config (typos raise)."""
+    """The env ``name``; keyword overrides replace fields of a task's config (typos raise).
+
+    Like ``rzjax.tasks.make``, it readies JAX for Brax's trainers (``rzjax.brax_compat``), so
+    the env also trains with a plain ``brax.training.agents.ppo.train``.
+    """
+    from rzjax import brax_compat
+
+    brax_compat.install()
     entry = _entry(name)
     if entry.task:
         from rzjax import tasks
 
         return tasks.make(name, **overrides)
-    module, cls = entry.target.split(":")
-    return getattr(importlib.import_module(module), cls)(**{**dict(entry.defaults), **overrides})
+    return toy_class(name)(**{**dict(entry.defaults), **overrides})
+
+
+def check_overrides(name: str, overrides: dict[str, Any]) -> None:
+    """Raise ValueError naming the problem if ``make(name, **overrides)`` would refuse them:
+    an unknown field, or a value the task's config does not allow (checked without building
+    the env; a toy's overrides are checked against its constructor's parameters)."""
+    entry = _entry(name)
+    if entry.task:
+        from rzjax.tasks import registry as task_registry
+
+        cls = task_registry.task_class(name)
+        valid = {f.name for f in dataclasses.fields(cls.config_class)}
+        unknown = sorted(set(overrides) - valid)
+        if unknown:
+            raise ValueError(f"unknown override(s) {unknown} for task {name!r}; valid: "
+                             f"{', '.join(sorted(valid))}")
+        dataclasses.replace(cls.config_class(), **overrides)  # checks every field's value
+        return
+    module, cls_name = entry.target.split(":")
+    params = inspect.signature(getattr(importlib.import_module(module), cls_name)).parameters
+    unknown = sorted(set(overrides) - set(params))
+    if unknown:
+        raise ValueError(f"unknown override(s) {unknown} for {name!r}; valid: "
+                         f"{', '.join(sorted(params))}")
 
 
 def ppo_config(name: str, **overrides: Any) -> PPOConfig:

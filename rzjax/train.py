@@ -64,13 +64,16 @@ class _EvalSchedule:
 
         self.config, self.env, self.episode_length = config, env, episode_length
         self.callbacks, self.offset, self.fresh = callbacks, run.start_step, run.restore is None
-        self.eval_key = jax.random.PRNGKey(10_000 + config.seed)
+        from rzjax.evaluate import EPOCH_EVAL_KEY_OFFSET
+
+        self.eval_key = jax.random.PRNGKey(EPOCH_EVAL_KEY_OFFSET + config.seed)
         self.rows: list[dict[str, float]] = []
         self.t0 = time.time()
         self._evaluator = None
         self._eval: dict[str, Any] = {}  # eval/ metrics of the newest parameters
         self._episodes: dict[str, Any] = {}  # the newest training-episode metrics
         self._pending: tuple[int, Any] | None = None  # (step, params) saved after their row
+        self.last_step: int | None = None  # the newest env step Brax reported
 
     def policy_params_fn(self, step: int, make_policy, params) -> None:
         """Brax's ``policy_params_fn``: ``evaluate``."""
@@ -87,6 +90,7 @@ class _EvalSchedule:
         """Check and queue the new parameters, evaluate them; the initial row at step 0."""
         from rzjax.evaluate import make_evaluator, summarize
 
+        self.last_step = self.offset + step
         if not self.config.evaluate:
             if step > 0:
                 _check_finite(params, "policy/value parameters", self.offset + step)
@@ -148,10 +152,12 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     Non-finite losses or parameters raise ``NonFiniteTrainingError`` before ``on_params``.
     """
     import jax
-    from brax.training.agents.ppo import train as ppo_train
 
-    from rzjax import brax_compat
-    from rzjax.evaluate import make_evaluator, summarize
+    from rzjax import brax_compat, quiet_imports
+
+    with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
+        from brax.training.agents.ppo import train as ppo_train
+    from rzjax.evaluate import FINAL_EVAL_KEY_OFFSET, make_evaluator, summarize
     from rzjax.reward.config import describe
 
     brax_compat.install()
@@ -181,7 +187,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     remaining = max(ppo.num_timesteps - offset, 0)
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
-                  start_step=offset, restore=restore_path)
+                  start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset))
     for cb in callbacks:
         cb.on_start(run)
 
@@ -197,8 +203,11 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     final: dict[str, float] = {}
     if config.evaluate:
         final_eval = make_evaluator(env, make_policy, config.final_eval_envs, episode_length)
-        final = summarize(final_eval(params, jax.random.PRNGKey(20_000 + config.seed)))
-    final.update(wall_s=wall, steps=float(offset + remaining), eval_envs=config.final_eval_envs)
+        final_key = jax.random.PRNGKey(FINAL_EVAL_KEY_OFFSET + config.seed)
+        final = summarize(final_eval(params, final_key))
+    # the steps Brax trained (whole epochs: num_timesteps rounded up), as it reported them
+    trained = schedule.last_step if schedule.last_step is not None else run.end_step
+    final.update(wall_s=wall, steps=float(trained), eval_envs=config.final_eval_envs)
     result = TrainResult(make_policy, params, schedule.rows, final)
     for cb in callbacks:
         cb.on_end(result)
