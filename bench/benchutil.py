@@ -52,6 +52,18 @@ def parse_overrides(item: str) -> dict:
     return overrides
 
 
+def parse_impls(text: str) -> list[str]:
+    """'jax,warp' -> ['jax', 'warp']: physics backends (``TaskConfig.impl``), each once."""
+    from rzjax.tasks.base import PHYSICS_IMPLS
+
+    impls = [i.strip() for i in text.split(",") if i.strip()]
+    bad = [i for i in impls if i not in PHYSICS_IMPLS]
+    if bad or not impls or len(set(impls)) != len(impls):
+        raise ValueError(f"--impl {text!r}: expected distinct names from "
+                         f"{', '.join(PHYSICS_IMPLS)}, comma-separated")
+    return impls
+
+
 def parse_variants(text: str) -> list[tuple[str, dict]]:
     """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
     items = [v.strip() for v in text.split(";") if v.strip()]

@@ -36,7 +36,7 @@ import sys
 import time
 import traceback
 
-from benchutil import parse_variants, write_results  # noqa: E402  (bench/ is on sys.path)
+from benchutil import parse_impls, parse_variants, write_results  # noqa: E402  (bench/ on path)
 
 GOAL = {"push_cube": (4096, 300_000)}
 FIELDS = ["task", "impl", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
@@ -63,11 +63,10 @@ def _parse():
                          "per-task warm-up runs cut a timed run's compile time)")
     ap.add_argument("--out", default="results/env_throughput")
     args = ap.parse_args()
-    from rzjax.tasks.base import PHYSICS_IMPLS
-
-    bad = sorted(set(args.impl.split(",")) - set(PHYSICS_IMPLS))
-    if bad:
-        ap.error(f"--impl {args.impl!r}: unknown {bad}; valid: {', '.join(PHYSICS_IMPLS)}")
+    try:
+        args.impl = parse_impls(args.impl)
+    except ValueError as e:
+        ap.error(str(e))
     return args
 
 
@@ -170,7 +169,7 @@ def main() -> int:
     names = [t for t in args.tasks.split(",") if t] or tasks.names()
     envs = [int(x) for x in args.envs.split(",")]
     variants = parse_variants(args.variants)
-    impls = [i for i in args.impl.split(",") if i]
+    impls = args.impl
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     flags = os.environ.get("XLA_FLAGS", "")
     rows, skipped = [], {}

@@ -25,7 +25,7 @@ import time
 import traceback
 
 import numpy as np
-from benchutil import parse_overrides, write_results  # noqa: E402  (bench/ is on sys.path)
+from benchutil import parse_impls, parse_overrides, write_results  # noqa: E402  (bench/ on path)
 
 REQUIRED = 0.9
 FIELDS = ["task", "impl", "seeds", "oracle_success", "random_success", "mean_first_success_step",
@@ -48,11 +48,10 @@ def _parse():
                          "reference of seeds_differ")
     ap.add_argument("--out", default="results/oracle_success")
     args = ap.parse_args()
-    from rzjax.tasks.base import PHYSICS_IMPLS
-
-    bad = sorted(set(args.impl.split(",")) - set(PHYSICS_IMPLS))
-    if bad:
-        ap.error(f"--impl {args.impl!r}: unknown {bad}; valid: {', '.join(PHYSICS_IMPLS)}")
+    try:
+        args.impl = parse_impls(args.impl)
+    except ValueError as e:
+        ap.error(str(e))
     return args
 
 
@@ -133,7 +132,7 @@ def main() -> int:
     names = [t for item in args.tasks for t in item.split(",") if t] or tasks.names()
     seeds = list(range(args.first_seed, args.first_seed + args.num_seeds))
     overrides = parse_overrides(args.set) if args.set else {}
-    impls = [i.strip() for i in args.impl.split(",") if i.strip()]
+    impls = args.impl
     device = f"{jax.devices()[0].device_kind} ({jax.default_backend()})"
     rows = []
     for name in names:

@@ -1,4 +1,5 @@
-"""bench/oracle_success.py's per-seed summary (pure numpy; the MJX rollout needs minutes)."""
+"""bench/oracle_success.py's per-seed summary and the --impl flag (pure numpy; the MJX rollout needs
+minutes)."""
 
 import sys
 from pathlib import Path
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from benchutil import parse_impls  # noqa: E402
 from oracle_success import summarise  # noqa: E402
 
 
@@ -34,3 +36,11 @@ def test_summary_without_any_success_and_bad_shapes():
     assert r["max_first_success_step"] == -1 and r["failed_seeds"] == [0, 1]
     with pytest.raises(ValueError, match="seeds"):
         summarise(z, z, z, [0, 1, 2])
+
+
+def test_impl_flag_lists_distinct_known_backends():
+    assert parse_impls("jax") == ["jax"]
+    assert parse_impls(" jax, warp ") == ["jax", "warp"]
+    for bad in ("mjx", "jax,jax", "", ",", "jax,Warp"):
+        with pytest.raises(ValueError, match=r"^--impl .*: expected distinct names from jax, warp"):
+            parse_impls(bad)

@@ -23,20 +23,21 @@ from rzjax.tasks.panda import grasp
 @pytest.mark.parametrize(
     "fields, message",
     [
-        ({"impl": "mjx"}, r"impl must be one of \('jax', 'warp'\), got 'mjx'"),
-        ({"impl": None}, r"impl must be one of \('jax', 'warp'\), got None"),
-        ({"impl": "Warp"}, "got 'Warp'"),
-        ({"warp_max_envs": 0}, "warp_max_envs must be an int >= 1, got 0"),
-        ({"warp_max_envs": True}, "warp_max_envs must be an int >= 1, got True"),
-        ({"warp_max_envs": 4096.0}, "warp_max_envs must be an int >= 1, got 4096.0"),
+        ({"impl": "mjx"}, r"\.impl='mjx': must be one of 'jax', 'warp'$"),
+        ({"impl": None}, r"\.impl=None: must be one of 'jax', 'warp'$"),
+        ({"impl": "Warp"}, r"\.impl='Warp': must be one of"),
+        ({"warp_max_envs": 0}, r"\.warp_max_envs=0: must be an int >= 1$"),
+        ({"warp_max_envs": True}, r"\.warp_max_envs=True: must be an int >= 1$"),
+        ({"warp_max_envs": 4096.0}, r"\.warp_max_envs=4096.0: must be an int >= 1$"),
     ],
 )
 def test_every_task_config_checks_its_backend(fields, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match="^TaskConfig" + message):
         TaskConfig(**fields)
     for name in tasks.names():
-        with pytest.raises(ValueError, match=message):
-            type(tasks.default_config(name))(**fields)
+        cls = type(tasks.default_config(name))
+        with pytest.raises(ValueError, match=f"^{cls.__name__}" + message):
+            cls(**fields)
 
 
 def test_jax_backend_is_the_default_and_explicit():
@@ -58,6 +59,25 @@ def test_warp_is_refused_where_it_cannot_be_imported(monkeypatch):
         assert msg.startswith("impl='warp' needs NVIDIA Warp, which is not usable here")
         assert "pip install 'rzjax[warp]'" in msg and "impl='jax'" in msg
     assert tasks.make("push_cube").mjx_model.impl == mjx.Impl.JAX  # jax is unaffected
+
+
+def test_warp_task_runs_or_is_refused_here_never_steps_with_jax():
+    """Whatever this machine has installed, impl="warp" gives MuJoCo Warp physics (warp-lang
+    runs on the CPU too) or one ImportError line; it never quietly builds a JAX-backend task."""
+    usable = mjxw.WARP_INSTALLED and mjxw.mujoco_warp is not None
+    try:
+        env = tasks.make("push_cube", impl="warp")
+    except ImportError as err:
+        msg = str(err)
+        assert not usable, f"refused although MJX's MuJoCo Warp imported: {msg}"
+        assert "\n" not in msg and msg.startswith("impl='warp' needs NVIDIA Warp")
+        return
+    assert usable
+    assert env.config.impl == "warp" and env.mjx_model.impl == mjx.Impl.WARP
+    assert env.make_data().impl == mjx.Impl.WARP
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))  # MJX forward, on Warp's kernels
+    assert state.pipeline_state.impl == mjx.Impl.WARP
+    assert np.all(np.isfinite(np.asarray(state.obs))) and float(state.metrics["nan"]) == 0.0
 
 
 def test_warp_buffers_hold_every_contact_of_every_env():
