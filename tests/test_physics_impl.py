@@ -1,6 +1,6 @@
 """The physics backend of a task (``TaskConfig.impl``): validation, refusal without NVIDIA Warp,
 the Warp buffer sizes, the pad contact sensors Warp's grasp test reads, and (where warp-lang is
-installed) one Warp step against the JAX backend."""
+installed) Warp steps against C MuJoCo."""
 
 from __future__ import annotations
 
@@ -124,25 +124,34 @@ def test_pad_sensors_give_the_contact_list_forces():
 
 @pytest.mark.skipif(not mjxw.WARP_INSTALLED, reason="warp-lang not installed "
                     "(pip install 'rzjax[warp]'); its refusal is tested above")
-def test_warp_steps_like_jax():
-    envs = {impl: tasks.make("push_cube", impl=impl) for impl in ("jax", "warp")}
-    assert envs["warp"].mjx_model.impl == mjx.Impl.WARP
+def test_warp_steps_like_mujoco():
+    """Batched Warp control steps of push_cube, each replayed by C MuJoCo from the same state
+    and control: the same physics (MJX's JAX solver is no reference here: from one such state
+    its Panda wrist ends 0.05 rad away from both, see docs/training.md)."""
+    env = tasks.make("push_cube", impl="warp")
+    assert env.mjx_model.impl == mjx.Impl.WARP
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     actions = jax.random.uniform(jax.random.PRNGKey(1), (3, 2, 8), minval=-1.0, maxval=1.0)
-    qpos = {}
-    for impl, env in envs.items():
 
-        def roll(keys, env=env):
-            state = jax.vmap(env.reset)(keys)
-            for a in actions:
-                state = jax.vmap(env.step)(state, a)
-            return state
+    def roll(keys):
+        states = [jax.vmap(env.reset)(keys)]
+        for a in actions:
+            states.append(jax.vmap(env.step)(states[-1], a))
+        return [(s.pipeline_state.qpos, s.pipeline_state.qvel, s.pipeline_state.ctrl,
+                 s.metrics["nan"]) for s in states]
 
-        state = jax.jit(roll)(keys)
-        assert state.pipeline_state.impl == envs[impl].mjx_model.impl
-        assert not bool(jnp.any(state.metrics["nan"]))
-        qpos[impl] = np.asarray(state.pipeline_state.qpos)
-    np.testing.assert_allclose(qpos["warp"], qpos["jax"], atol=2e-3)
+    states = jax.device_get(jax.jit(roll)(keys))
+    m, d = env.mj_model, mujoco.MjData(env.mj_model)
+    for (qpos, qvel, _, _), (qpos1, _, ctrl1, nan1) in zip(states, states[1:], strict=False):
+        assert not np.any(nan1)
+        for i in range(len(keys)):
+            d.qpos[:], d.qvel[:], d.ctrl[:] = qpos[i], qvel[i], ctrl1[i]
+            for _ in range(env.config.n_substeps):
+                mujoco.mj_step(m, d)
+            # The Panda's joints to float32 rounding; the cube, settling on the table, to
+            # 1 mm (Warp and C MuJoCo rest it 0.3 mm apart after the first step).
+            np.testing.assert_allclose(qpos1[i][:9], d.qpos[:9], atol=1e-5)
+            np.testing.assert_allclose(qpos1[i], d.qpos, atol=1e-3)
 
 
 @pytest.mark.skipif(not mjxw.WARP_INSTALLED, reason="warp-lang not installed "
