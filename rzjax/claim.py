@@ -78,7 +78,21 @@ def _holder(fd: int) -> str:
         text = []
     if len(text) >= 2:
         return f"pid {text[0]} on {text[1]}" + (f", since {' '.join(text[2:])}" if text[2:] else "")
-    return "a process that has not written its pid yet"
+    return _NO_PID
+
+
+_NO_PID = "a process that has not written its pid yet"
+
+
+def _holder_when_written(fd: int, wait_s: float = 2.0) -> str:
+    # The holder writes its record right after taking the lock; a loser that arrives in between
+    # waits briefly so that its message can name the process that won.
+    deadline = time.monotonic() + wait_s
+    who = _holder(fd)
+    while who == _NO_PID and time.monotonic() < deadline:
+        time.sleep(0.02)
+        who = _holder(fd)
+    return who
 
 
 def claim(folder: str) -> Claim:
@@ -99,7 +113,7 @@ def claim(folder: str) -> Claim:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        who = _holder(fd)
+        who = _holder_when_written(fd)
         os.close(fd)
         raise FolderClaimedError(f"{folder} is in use by another run ({who}); wait for it to "
                                  "end, or write this run to another folder") from None
