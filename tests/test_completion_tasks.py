@@ -7,7 +7,6 @@ what was stored and the nominal stages, and one episode is rolled out again in M
 follow the stored one (the only test here that compiles MJX physics).
 """
 
-import time
 
 import jax
 import mujoco
@@ -42,22 +41,22 @@ def bench(handles, tmp_path_factory):
     from rzjax.reward.embedder import ClipEmbedder
 
     out = tmp_path_factory.mktemp("completion_sense")
-    t0 = time.perf_counter()
+    lines = []
     cfg = BenchConfig(tasks=tuple(handles), run_seeded=False, n_boot=200, latency_repeats=2)
     res = run_benchmark(
         cfg,
         ClipEmbedder(rzclip.tiny_random(0)),
         out_dir=out,
         loader=lambda n, h, w: handles[n],
-        log=print,
+        log=lambda line: (print(line), lines.append(line)),
     )
     paths = {**write_tables(res, out), **write_figures(res, out)}
-    return res, paths, time.perf_counter() - t0
+    return res, paths, lines
 
 
 def test_pipeline_writes_table_and_figures(bench):
-    res, paths, elapsed = bench
-    print(f"completion-sense pipeline on {res.tasks}: {elapsed:.1f}s, timings {res.timings}")
+    res, paths, lines = bench
+    print(f"completion-sense pipeline on {res.tasks}: timings {res.timings}")
     for key in ("md", "table", "seeded", "episodes", "json", "keyframes", "potentials"):
         assert paths[key].is_file() and paths[key].stat().st_size > 0, key
     md = paths["md"].read_text()
@@ -71,8 +70,9 @@ def test_pipeline_writes_table_and_figures(bench):
     assert not res.missing_tasks and not res.seeded
     for line in paths["table"].read_text().splitlines()[1:]:
         assert ("quoted" in line) != ("RANDOM WEIGHTS" in line), line  # never labelled CLIP
-    # Rendering stored states, not rolling out: the whole run is seconds, not minutes.
-    assert res.timings["total_s"] < 240, res.timings
+    # The paper episodes are rendered from stored states, never rolled out again.
+    for task in res.tasks:
+        assert f"{task}: paper episodes from stored states, 0 rolled out" in "\n".join(lines), task
 
 
 def test_keyframe_progress_near_nominal_stages(bench):
