@@ -16,7 +16,8 @@ from typing import Any
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 from rzjax.run_folder import ResumePoint, atomic_write_json
 
-__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "run_metadata"]
+__all__ = ["Checkpointer", "ProgressBar", "RunFolder", "potential_text", "run_metadata",
+           "threshold_text"]
 
 
 def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str, Any]:
@@ -31,6 +32,24 @@ def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str
             "task_overrides": dict(cfg.task_overrides), "clip": cfg.clip,
             "goal": list(cfg.goal) or [getattr(env, "goal", "")],
             "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
+
+
+def threshold_text(rc: Any) -> str:
+    """One line saying where the completion bonus sigma(k (Phi_hat - tau)) is read."""
+    if rc.tau_mode == "absolute":
+        return f"sigma({rc.k:g} (Phi - {rc.tau:g})) (tau_mode=absolute)"
+    return (f"sigma({rc.k:g} ((Phi - Phi(s0)) / {rc.tau_span:.4g} - {rc.tau:g})) "
+            f"(tau_mode=relative, tau_span={rc.tau_span:.4g})")
+
+
+def potential_text(row: dict[str, float]) -> str:
+    """`` phi mean [min, max] sigma mean`` of a row's training episodes ('' without them)."""
+    keys = ("episode/potential/mean", "episode/potential/min", "episode/potential/max",
+            "episode/activation/mean")
+    if not all(k in row for k in keys):
+        return ""
+    mean, lo, hi, act = (row[k] for k in keys)
+    return f" phi {mean:.3f} [{lo:.3f}, {hi:.3f}] sigma {act:.3f}"
 
 
 class RunFolder(Callback):
@@ -53,6 +72,8 @@ class RunFolder(Callback):
 
         self.tag = run.tag
         meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None}
+        if run.reward_config is not None:  # the span a relative tau used (measured or set)
+            meta["tau_span"] = run.reward_config.tau_span
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
@@ -124,6 +145,9 @@ class ProgressBar(Callback):
         self.tag, self.last = run.tag, run.start_step
         self.bar = tqdm(total=run.config.ppo.num_timesteps, initial=self.last, desc=self.tag,
                         unit="step", unit_scale=True, file=sys.stdout)
+        rc = run.reward_config
+        if self.lines and rc is not None:
+            self.bar.write(f"[{self.tag}] completion bonus: {threshold_text(rc)}")
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Advance the bar and print the row's headline numbers."""
@@ -138,7 +162,7 @@ class ProgressBar(Callback):
                 f"[{self.tag}] step {step}: sps {row.get('env_steps_per_s', nan):.0f} "
                 f"success_once {row.get('eval/success_once', nan):.3f} "
                 f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
-                f"return {row.get('eval/return', nan):.3f}")
+                f"return {row.get('eval/return', nan):.3f}" + potential_text(row))
 
     def on_end(self, result: TrainResult) -> None:
         """Close the bar and print the final evaluation."""

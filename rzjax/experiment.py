@@ -140,6 +140,7 @@ class RunInfo:
     episode_length: int
     start_step: int = 0  # the step training resumes from (0: a fresh run)
     restore: str | None = None  # the checkpoint it resumes from
+    reward_config: Any = None  # the RewardZeroConfig as built (a relative tau's span filled in)
 
     @property
     def tag(self) -> str:

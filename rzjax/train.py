@@ -139,6 +139,23 @@ class _EvalSchedule:
             cb.on_eval(row)
 
 
+def _reference(config: ExperimentConfig, env: Any) -> tuple[Any, Any] | None:
+    """The stored start and goal states a relative tau measures a CLIP potential's span on."""
+    rc = config.reward
+    if rc.tau_mode != "relative" or rc.tau_span is not None or not rc.uses_clip:
+        return None
+    from rzjax.completion import episode_store
+    from rzjax.completion.reference import reference_states
+
+    try:
+        return reference_states(config.task, env)
+    except (episode_store.MissingEpisodesError, episode_store.StaleEpisodesError) as e:
+        raise ValueError(
+            f"tau_mode='relative' needs the potential's rise from start to goal, and task "
+            f"{config.task!r} has no usable stored reference episodes ({e}); set reward.tau_span "
+            "(docs/reward.md, 'When does the completion bonus fire?')") from None
+
+
 def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: Any = None,
           clip_model: Any = None, restore: tuple[str | None, int] = (None, 0)) -> TrainResult:
     """Train PPO as ``config`` says; ``callbacks`` see every evaluation row and the result.
@@ -164,7 +181,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     ppo.validate(devices * jax.process_count())
     episode_length = int(getattr(env, "episode_length", 50))
     reward_kwargs = {}
-    label = describe(None)
+    label, built = describe(None), None
     if config.reward is not None:
         from rzjax.reward import RewardZero
 
@@ -173,15 +190,15 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
 
             clip_model = rzclip.load(config.clip)
         rz = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
-                               config=config.reward)
-        label = rz.model_name
+                               config=config.reward, reference=_reference(config, env))
+        label, built = rz.model_name, rz.config
         # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
         reward_kwargs = rz.ppo_kwargs(env)
     restore_path, offset = restore
     remaining = max(ppo.num_timesteps - offset, 0)
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
-                  start_step=offset, restore=restore_path)
+                  start_step=offset, restore=restore_path, reward_config=built)
     for cb in callbacks:
         cb.on_start(run)
 

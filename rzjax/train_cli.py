@@ -44,7 +44,7 @@ def finite_float(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (defaults: the task's PPO config and the paper's shaping values)."""
-    from rzjax.reward.config import CLIP_ATTENTION, CLIP_DTYPES
+    from rzjax.reward.config import CLIP_ATTENTION, CLIP_DTYPES, TAU_MODES, RewardZeroConfig
 
     p = OneLineParser(
         prog=PROG,
@@ -64,7 +64,14 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--alpha", type=finite_float, default=0.7, help="CLIP-direct goal weight")
     g.add_argument("--beta", type=finite_float, default=0.1,
                    help="completion bonus (paper experiments 0.1; method section 0.5)")
-    g.add_argument("--tau", type=finite_float, default=0.7)
+    g.add_argument("--tau", type=finite_float, default=0.7,
+                   help="completion-bonus threshold: a value of Phi (absolute) or a fraction of "
+                        "the way from Phi(s0) to the goal (relative)")
+    g.add_argument("--tau-mode", default=RewardZeroConfig.tau_mode, choices=TAU_MODES,
+                   help="absolute: sigma(k (Phi - tau)), the paper's; relative: tau and k read "
+                        "on (Phi - Phi(s0)) / tau_span, the potential's rise from start to goal "
+                        "measured on the task's stored episodes, so the bonus fires in a CLIP "
+                        "potential's range (docs/reward.md)")
     g.add_argument("--k", type=finite_float, default=10.0)
     g.add_argument("--interval", type=int, default=1, help="recompute Phi every N steps")
     g.add_argument("--weight", type=finite_float, default=1.0, help="w in r_env + w*R")
@@ -148,6 +155,7 @@ def configs_from_args(
         args.out = f"runs/{args.task}"
     rz = RewardZeroConfig(
         potential=args.potential, alpha=args.alpha, beta=args.beta, tau=args.tau, k=args.k,
+        tau_mode=args.tau_mode,
         interval=args.interval, weight=args.weight, r_base=args.r_base,
         resolution=args.resolution, baseline_prompts=tuple(args.baseline_prompt),
         vlmrm_alpha=args.vlmrm_alpha, clip_dtype=args.clip_dtype,

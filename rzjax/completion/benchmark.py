@@ -8,6 +8,7 @@ live (``episodes.collect_episodes``, cached under ``out_dir/cache``).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -40,6 +41,7 @@ from rzjax.completion.evaluator import (
 from rzjax.completion.evaluator import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
 from rzjax.completion.paper import TASK_ORDER
+from rzjax.reward.config import RewardZeroConfig
 
 __all__ = ["PAPER_SOURCES", "BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
 
@@ -76,6 +78,8 @@ class BenchConfig:
     skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
     max_attempts: int | None = None  # seeds tried per task; None = 2x needed (>= needed + 2)
     paper_episodes: str = "stored"  # one of PAPER_SOURCES
+    tau: float = RewardZeroConfig.tau  # the completion bonus the report evaluates (bonus.py)
+    k: float = RewardZeroConfig.k
 
     def __post_init__(self):
         if not self.tasks:
@@ -86,6 +90,9 @@ class BenchConfig:
             raise ValueError(f"the seeded variant needs seeds >= 2, got {self.seeds}")
         if self.n_boot < 100:
             raise ValueError(f"n_boot={self.n_boot} is too small for a CI (>= 100)")
+        if not (math.isfinite(self.tau) and math.isfinite(self.k) and self.k > 0):
+            raise ValueError(f"BenchConfig: tau={self.tau} must be finite and k={self.k} "
+                             "finite and > 0")
         if self.paper_episodes not in PAPER_SOURCES:
             raise ValueError(f"paper_episodes={self.paper_episodes!r}; valid: {PAPER_SOURCES}")
         if self.paper_episodes == "stored" and self.first_seed != 0:

@@ -35,6 +35,7 @@ class UsageError(UserError):
 
 def build_parser() -> argparse.ArgumentParser:
     """The benchmark's argument parser."""
+    from rzjax.reward.config import RewardZeroConfig  # here: rzjax.reward imports brax
     p = OneLineParser(
         prog=PROG,
         description="Reward-Zero completion-sense mini benchmark (paper §4.1) on rzjax MJX tasks.",
@@ -70,6 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-distractor", action="store_true", help="skip the distractor variant")
     p.add_argument("--alphas", default="1.0,0.9,0.7,0.5", help="CLIP-direct alphas in [0, 1]")
     p.add_argument("--vlmrm-alpha", type=float, default=0.5)
+    p.add_argument("--tau", type=float, default=None,
+                   help="completion-bonus threshold the report evaluates (default: training's, "
+                        f"{RewardZeroConfig.tau:g})")
+    p.add_argument("--k", type=float, default=None,
+                   help="completion-bonus steepness the report evaluates (default: training's, "
+                        f"{RewardZeroConfig.k:g})")
     p.add_argument(
         "--baseline-prompt",
         action="append",
@@ -181,6 +188,10 @@ def _validate(a: argparse.Namespace) -> dict:
         raise UsageError(f"--stages {a.stages}: need at least 2 (0 % and 100 %); default 11")
     if not (math.isfinite(a.vlmrm_alpha) and 0.0 <= a.vlmrm_alpha <= 1.0):
         raise UsageError(f"--vlmrm-alpha {a.vlmrm_alpha}: must be in [0, 1] (default 0.5)")
+    if a.tau is not None and not math.isfinite(a.tau):
+        raise UsageError(f"--tau {a.tau}: must be a finite number")
+    if a.k is not None and not (math.isfinite(a.k) and a.k > 0):
+        raise UsageError(f"--k {a.k}: must be a finite number > 0")
     for flag, v in (("--max-attempts", a.max_attempts), ("--rollout-batch", a.rollout_batch)):
         if v is not None and v < 1:
             raise UsageError(f"{flag} {v}: must be at least 1 (or left out for the default)")
@@ -211,6 +222,8 @@ def _validate(a: argparse.Namespace) -> dict:
     return dict(
         tasks=tuple(dict.fromkeys(names)),
         **({"seeds": a.seeds} if a.seeds is not None else {}),
+        **({"tau": a.tau} if a.tau is not None else {}),
+        **({"k": a.k} if a.k is not None else {}),
         n_seeded_stages=a.stages,
         run_seeded=run_seeded,
         alphas=_alphas("--alphas", a.alphas),

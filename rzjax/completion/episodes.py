@@ -101,7 +101,12 @@ def paper_fingerprint(handle: TaskHandle) -> str:
             f"task {handle.name!r} has no fingerprint (a custom TaskHandle), so no stored "
             "episodes apply; roll its episodes out live (BenchConfig(paper_episodes='rollout'))"
         )
-    key = repr((CACHE_VERSION, handle.fingerprint, paper.PAPER_STAGES, END_TOL))
+    return stored_fingerprint(handle.fingerprint)
+
+
+def stored_fingerprint(task_fp: str) -> str:
+    """The paper episodes' fingerprint of a task with ``task_fingerprint`` ``task_fp``."""
+    key = repr((CACHE_VERSION, task_fp, paper.PAPER_STAGES, END_TOL))
     return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rzjax.completion import paper
+from rzjax.completion import bonus, paper
 from rzjax.completion.metrics import METRICS, counts_rows, ref_key, seeded_rows, specificity
 
 if TYPE_CHECKING:  # type hints only: the benchmark layer sits beside this one
@@ -208,6 +208,7 @@ def markdown_report(res: BenchResult) -> str:
             f"| {e.task} | {e.seed} | {', '.join(f'{p:.3f}' for p in e.progress)} | "
             f"{', '.join(f'{x:g}' for x in e.steps)} | {phi} |"
         )
+    L += bonus.markdown(res)
     if res.paper_distractor:
         L += [
             "",
@@ -291,6 +292,7 @@ def write_tables(res: BenchResult, out: Path) -> dict[str, Path]:
         latency_ms={k: v * 1e3 for k, v in res.latency_s.items()},
         paper=counts_rows(res, res.paper),
         paper_quoted=[r.__dict__ for r in paper.PAPER_ROWS],
+        completion_bonus=bonus.bonus_rows(res),
         keyframes=[
             dict(task=e.task, seed=e.seed, progress=e.progress.tolist(), steps=e.steps.tolist())
             for e in res.paper_episodes

@@ -8,6 +8,7 @@ import math
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
 SHAPING_MODES = ("dense+zero", "zero")  # how R joins the env reward
+TAU_MODES = ("absolute", "relative")  # the scale tau and k are read on (shaping.threshold)
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
 CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 # Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
@@ -32,8 +33,19 @@ class RewardZeroConfig:
       r_base: "difference" (Phi_t - Phi_{t-1}, potential-based shaping) or "potential" (Phi_t).
       beta: completion-bonus weight. The paper's method section quotes 0.5, its experiments
         and ablation (0.05 / 0.1 / 0.2) use 0.1; we default to the experiments' 0.1.
-      tau: activation threshold of sigma(k (Phi - tau)); paper default 0.7.
+      tau: activation threshold of sigma(k (Phi_hat - tau)); paper default 0.7.
       k: activation steepness; paper default 10.
+      tau_mode: the scale ``tau`` and ``k`` are read on. "absolute" (the paper's):
+        Phi_hat = Phi. "relative": Phi_hat = (Phi - Phi(s0)) / tau_span, the fraction of the
+        way from the episode's start potential to the goal (tau = 0.7: 70 % of the way), so
+        the bonus fires in any potential's own range; ``rzjax.reward.shaping.threshold``.
+      tau_span: Phi(goal) - Phi(s0) of a reference episode, the potential's rise from start to
+        goal (relative mode only; > 0). None: the oracle's own span (oracle_goal -
+        oracle_start); CLIP potentials calibrate it in ``RewardZero.create`` from reference
+        start and goal states (``rzjax.reward.calibration``).
+      oracle_start, oracle_goal: the oracle potential's Phi at progress 0 and 1
+        (Phi = start + (goal - start) * progress); the defaults give progress itself, other
+        values put the oracle into another potential's range (e.g. CLIP-direct's).
       weight: w in r = r_env + w * R ("dense+zero" mode).
       mode: "dense+zero" adds w*R to the env reward, "zero" uses R alone.
       interval: the potential is recomputed every ``interval`` env steps (global counter) and
@@ -56,6 +68,10 @@ class RewardZeroConfig:
     beta: float = 0.1
     tau: float = 0.7
     k: float = 10.0
+    tau_mode: str = "absolute"
+    tau_span: float | None = None
+    oracle_start: float = 0.0
+    oracle_goal: float = 1.0
     weight: float = 1.0
     mode: str = "dense+zero"
     interval: int = 1
@@ -73,16 +89,26 @@ class RewardZeroConfig:
         check(self.potential in POTENTIALS, f"potential={self.potential!r}, valid: {POTENTIALS}")
         check(self.r_base in R_BASES, f"r_base={self.r_base!r}, valid: {R_BASES}")
         check(self.mode in SHAPING_MODES, f"mode={self.mode!r}, valid: {SHAPING_MODES}")
+        check(self.tau_mode in TAU_MODES, f"tau_mode={self.tau_mode!r}, valid: {TAU_MODES}")
         check(self.clip_dtype in CLIP_DTYPES,
               f"clip_dtype={self.clip_dtype!r}, valid: {CLIP_DTYPES}")
         check(self.clip_attention in CLIP_ATTENTION,
               f"clip_attention={self.clip_attention!r}, valid: {CLIP_ATTENTION}")
         check(0.0 <= self.alpha <= 1.0, f"alpha={self.alpha} must be in [0, 1]")
         check(0.0 <= self.vlmrm_alpha <= 1.0, f"vlmrm_alpha={self.vlmrm_alpha} must be in [0, 1]")
-        for name in ("alpha", "vlmrm_alpha", "beta", "tau", "k", "weight"):
+        for name in ("alpha", "vlmrm_alpha", "beta", "tau", "k", "weight", "oracle_start",
+                     "oracle_goal"):
             check(math.isfinite(getattr(self, name)),
                   f"{name}={getattr(self, name)} must be a finite number")
         check(self.k > 0, f"k={self.k} must be > 0")
+        check(self.oracle_goal > self.oracle_start,
+              f"oracle_goal={self.oracle_goal} must be > oracle_start={self.oracle_start} "
+              "(the oracle potential rises with progress)")
+        span_ok = (isinstance(self.tau_span, (int, float)) and not isinstance(self.tau_span, bool)
+                   and math.isfinite(self.tau_span) and self.tau_span > 0)
+        check(self.tau_span is None or span_ok,
+              f"tau_span={self.tau_span!r} must be None or a finite number > 0 (the potential's "
+              "rise from the start to the goal)")
         check(self.beta >= 0, f"beta={self.beta} must be >= 0")
         check(isinstance(self.interval, int) and self.interval >= 1,
               f"interval={self.interval!r} must be an int >= 1")
@@ -108,6 +134,11 @@ class RewardZeroConfig:
     def uses_clip(self) -> bool:
         """Whether this configuration renders frames and runs CLIP."""
         return self.potential != "oracle"
+
+    @property
+    def oracle_span(self) -> float:
+        """The oracle potential's rise from progress 0 to progress 1."""
+        return self.oracle_goal - self.oracle_start
 
 
 DENSE_LABEL = "none (dense reward)"

@@ -151,6 +151,9 @@ class RewardZero:
         if self.config.uses_clip and (self.text is None or self.render_fn is None):
             raise ValueError("a CLIP potential needs text embeddings and a render_fn; "
                              "build the value with RewardZero.create")
+        if self.config.tau_mode == "relative" and self.config.tau_span is None:
+            raise ValueError("tau_mode='relative' needs tau_span (Phi(goal) - Phi(s0)); "
+                             "RewardZero.create fills it in (see rzjax.reward.calibration)")
 
     @classmethod
     def create(
@@ -164,6 +167,7 @@ class RewardZero:
         camera: Any = None,
         caption_fn: Callable | None = None,
         text_embeddings: TextEmbeddings | None = None,
+        reference: tuple[Any, Any] | None = None,
     ) -> RewardZero:
         """Host work, once: the embedder, the goal embeddings and the render function.
 
@@ -171,18 +175,37 @@ class RewardZero:
         ``render_fn(height, width)``, ``mj_model`` (for ``camera=``) and, for the oracle
         potential, ``progress(state)``. ``clip`` is a ``LoadedCLIP`` or an ``Embedder``;
         ``text_embeddings`` (from ``embed_text_once``) skips encoding the goal again.
+        ``reference`` = (start states, goal states), batched physics states of reference
+        episodes: with ``tau_mode="relative"`` and no ``tau_span`` a CLIP potential's span is
+        measured from them (``calibration.measure_span``); the oracle's is its own
+        ``oracle_goal - oracle_start``. The returned value's config carries the span used.
         """
         progress = getattr(env, "progress", None)
         _check_inputs(config, has_clip=clip is not None, caption_fn=caption_fn,
                       progress_fn=progress)
+        calibrate = config.tau_mode == "relative" and config.tau_span is None
         if not config.uses_clip:
+            if calibrate:
+                config = dataclasses.replace(config, tau_span=config.oracle_span)
             return cls(config, progress_fn=progress)
+        if calibrate and reference is None:
+            raise ValueError(
+                f"tau_mode='relative' with potential={config.potential!r} needs the potential's "
+                "rise from start to goal: set tau_span, or pass reference=(start_states, "
+                "goal_states) to measure it (rzjax tasks: rzjax.completion.reference_states)")
         embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
         resolution = config.resolution or int(embedder.image_size)
         render = resolve_render_fn(env, render_fn, camera, resolution, config.shadows)
         text = text_embeddings
         if text is None:
             text = embed_text_once(embedder, goal_sentences(goal, env), config.baseline_prompts)
+        if calibrate:
+            from rzjax.reward.calibration import measure_span
+
+            # A value with any span builds the renderer and embedder the measurement uses.
+            probe = cls(dataclasses.replace(config, tau_span=1.0), embedder, text, render,
+                        caption_fn)
+            config = dataclasses.replace(config, tau_span=measure_span(probe, *reference))
         return cls(config, embedder, text, render, caption_fn)
 
     @property

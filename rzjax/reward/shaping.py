@@ -11,6 +11,27 @@ def activation(phi: jnp.ndarray, tau: float = 0.7, k: float = 10.0) -> jnp.ndarr
     return jax.nn.sigmoid(k * (jnp.asarray(phi, jnp.float32) - tau))
 
 
+def threshold(
+    phi0: jnp.ndarray, *, tau_mode: str, tau: float, k: float, span: float | None
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(tau_e, k_e) such that the bonus activation is sigma(k_e (Phi - tau_e)).
+
+    ``tau_mode="absolute"`` (the paper's): ``(tau, k)``, read on Phi itself. ``"relative"``:
+    ``tau`` and ``k`` are read on the normalised potential Phi_hat = (Phi - Phi(s0)) / span
+    (0 at the episode's start ``phi0``, 1 at the goal reference), so
+    sigma(k (Phi_hat - tau)) = sigma((k / span) (Phi - (Phi(s0) + tau * span))):
+    tau_e = phi0 + tau * span, k_e = k / span. Two multiply-adds per env, jit/vmap-able.
+    """
+    phi0 = jnp.asarray(phi0, jnp.float32)
+    if tau_mode == "absolute":
+        return jnp.full_like(phi0, tau), jnp.full_like(phi0, k)
+    if tau_mode != "relative":
+        raise ValueError(f"tau_mode={tau_mode!r}; valid: 'absolute', 'relative'")
+    if span is None or not span > 0:
+        raise ValueError(f"tau_mode='relative' needs span > 0 (Phi(goal) - Phi(s0)), got {span!r}")
+    return phi0 + tau * span, jnp.full_like(phi0, k / span)
+
+
 def completion_reward(
     phi: jnp.ndarray,
     phi_prev: jnp.ndarray,
@@ -24,7 +45,7 @@ def completion_reward(
 
     ``r_base`` is "difference" (Phi_t - Phi_{t-1}) or "potential" (Phi_t). ``beta`` defaults to
     0.1, the value of the paper's experiments and ablation; its method section quotes 0.5.
-    Returns ``(R, activation)``.
+    ``tau`` and ``k`` may be per-env arrays (``threshold``). Returns ``(R, activation)``.
     """
     phi = jnp.asarray(phi, jnp.float32)
     phi_prev = jnp.asarray(phi_prev, jnp.float32)

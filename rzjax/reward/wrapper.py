@@ -32,8 +32,12 @@ if TYPE_CHECKING:
 
 # Metrics the wrapper adds (present from reset on).
 METRIC_KEYS = ("reward/zero", "reward/env", "potential", "activation")
+# Per-episode statistics the wrapper keeps in info["episode_metrics"] (beside the per-episode
+# sums of METRIC_KEYS): Phi's mean, lowest and highest value over the episode's steps and the
+# bonus activation's mean. Brax's training-episode logger averages them over finished episodes.
+EPISODE_STAT_KEYS = ("potential/mean", "potential/min", "potential/max", "activation/mean")
 # Bookkeeping kept in state.info; stripped before the inner step so inner envs never see it.
-_INFO_KEYS = ("rz_step", "rz_phi_prev", "rz_phi0", "rz_s0_emb", "rz_new_episode")
+_INFO_KEYS = ("rz_step", "rz_phi_prev", "rz_phi0", "rz_s0_emb", "rz_new_episode", "rz_ep_len")
 
 
 def physics_field(state: Any) -> str:
@@ -73,47 +77,20 @@ class RewardZeroEnv(Wrapper):
         return self.reward_zero.model_name
 
     # -- in-graph pieces -----------------------------------------------------------------
-    def _embed_states(self, physics: Any) -> jax.Array:
-        """Render and embed every env of the batch (chunked when configured)."""
-        rz = self.reward_zero
-
-        def render_embed(data):
-            frames = jax.vmap(rz.render_fn)(data)
-            if rz.config.potential == "caption":
-                return rz.embedder.embed_tokens(rz.caption_fn(frames))
-            return rz.embedder.embed_images(frames)
-
-        n = jax.tree_util.tree_leaves(physics)[0].shape[0]
-        chunk = rz.config.chunk_size
-        if chunk is None or chunk >= n:
-            return render_embed(physics)
-        if n % chunk:
-            raise ValueError(f"chunk_size={chunk} must divide the per-device batch of {n} envs")
-        chunked = jax.tree_util.tree_map(
-            lambda x: x.reshape((n // chunk, chunk) + x.shape[1:]), physics
-        )
-        emb = jax.lax.map(render_embed, chunked)
-        return emb.reshape((n,) + emb.shape[2:])
-
     def _potential(self, state: Any, s0_emb: jax.Array | None) -> tuple[jax.Array, jax.Array]:
         """(Phi[B], image embedding[B, D] or a dummy) of a batched state."""
         rz = self.reward_zero
-        cfg = rz.config
-        if cfg.potential == "oracle":
-            phi = jax.vmap(rz.progress_fn)(state).astype(jnp.float32)
+        if rz.config.potential == "oracle":
+            phi = oracle_potential(rz.config, jax.vmap(rz.progress_fn)(state))
             return phi, jnp.zeros(phi.shape + (1,), jnp.float32)
-        emb = self._embed_states(getattr(state, physics_field(state)))
-        text = rz.text
-        if cfg.potential == "clip_direct":
-            s0 = emb if s0_emb is None else s0_emb
-            phi = pot.clip_direct_potential(emb, jnp.asarray(text.goal), s0, cfg.alpha)
-        elif cfg.potential == "vlmrm":
-            phi = pot.vlmrm_potential(
-                emb, jnp.asarray(text.goal_embs), jnp.asarray(text.baseline_embs), cfg.vlmrm_alpha
-            )
-        else:  # caption
-            phi = pot.caption_potential(emb, jnp.asarray(text.goal))
-        return phi, emb
+        emb = embed_physics(rz, getattr(state, physics_field(state)))
+        return potential_of_embeddings(rz, emb, emb if s0_emb is None else s0_emb), emb
+
+    def _threshold(self, phi0: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """(tau_e, k_e) per env from its episode's start potential (``shaping.threshold``)."""
+        cfg = self.reward_zero.config
+        return shaping.threshold(phi0, tau_mode=cfg.tau_mode, tau=cfg.tau, k=cfg.k,
+                                 span=cfg.tau_span)
 
     # -- Brax API -------------------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
@@ -125,8 +102,7 @@ class RewardZeroEnv(Wrapper):
                 f"shape {state.reward.shape}"
             )
         phi0, emb0 = self._potential(state, None)
-        cfg = self.reward_zero.config
-        act0 = shaping.activation(phi0, cfg.tau, cfg.k)
+        act0 = shaping.activation(phi0, *self._threshold(phi0))
         zeros = jnp.zeros_like(state.reward)
         info = dict(state.info)
         info.update(
@@ -135,13 +111,14 @@ class RewardZeroEnv(Wrapper):
             rz_phi0=phi0,
             rz_s0_emb=emb0,
             rz_new_episode=zeros,
+            rz_ep_len=zeros,
         )
         metrics = dict(state.metrics)
         metrics.update({"reward/zero": zeros, "reward/env": state.reward, "potential": phi0,
                         "activation": act0})
         if "episode_metrics" in info:
             em = dict(info["episode_metrics"])
-            em.update({k: jnp.zeros_like(state.reward) for k in METRIC_KEYS})
+            em.update({k: zeros for k in METRIC_KEYS + EPISODE_STAT_KEYS})
             info["episode_metrics"] = em
         return state.replace(info=info, metrics=metrics)
 
@@ -173,8 +150,9 @@ class RewardZeroEnv(Wrapper):
         if "nan" in nstate.metrics:
             ok = ok & (nstate.metrics["nan"] == 0)
         phi = jnp.where(ok, phi, phi_prev)
+        tau_e, k_e = self._threshold(own["rz_phi0"])
         r_zero, act = shaping.completion_reward(
-            phi, phi_prev, r_base=cfg.r_base, beta=cfg.beta, tau=cfg.tau, k=cfg.k
+            phi, phi_prev, r_base=cfg.r_base, beta=cfg.beta, tau=tau_e, k=k_e
         )
         r_zero = jnp.where(ok, r_zero, 0.0)
         r_env = nstate.reward
@@ -187,6 +165,7 @@ class RewardZeroEnv(Wrapper):
             rz_phi0=own["rz_phi0"],
             rz_s0_emb=s0_emb,
             rz_new_episode=nstate.done.astype(jnp.float32),
+            rz_ep_len=own["rz_ep_len"],
         )
         new_metrics = {"reward/zero": r_zero, "reward/env": r_env, "potential": phi,
                        "activation": act}
@@ -199,8 +178,62 @@ class RewardZeroEnv(Wrapper):
             for k, v in new_metrics.items():
                 em[k] = em[k] * keep + v
             em["sum_reward"] = em["sum_reward"] + (reward - r_env)
+            n = own["rz_ep_len"] * keep + 1.0  # this step's index in its episode, from 1
+            em.update(episode_stats(em, phi, act, n))
+            info["rz_ep_len"] = n
             info["episode_metrics"] = em
         return nstate.replace(reward=reward, info=info, metrics=metrics)
+
+
+def oracle_potential(config: RewardZeroConfig, progress: jax.Array) -> jax.Array:
+    """The oracle potential: oracle_start + (oracle_goal - oracle_start) * progress."""
+    progress = jnp.asarray(progress, jnp.float32)
+    return config.oracle_start + config.oracle_span * progress
+
+
+def embed_physics(rz: RewardZero, physics: Any) -> jax.Array:
+    """Render and embed a batch of physics states (chunked when configured): float32[B, D]."""
+
+    def render_embed(data):
+        frames = jax.vmap(rz.render_fn)(data)
+        if rz.config.potential == "caption":
+            return rz.embedder.embed_tokens(rz.caption_fn(frames))
+        return rz.embedder.embed_images(frames)
+
+    n = jax.tree_util.tree_leaves(physics)[0].shape[0]
+    chunk = rz.config.chunk_size
+    if chunk is None or chunk >= n:
+        return render_embed(physics)
+    if n % chunk:
+        raise ValueError(f"chunk_size={chunk} must divide the per-device batch of {n} envs")
+    chunked = jax.tree_util.tree_map(
+        lambda x: x.reshape((n // chunk, chunk) + x.shape[1:]), physics
+    )
+    emb = jax.lax.map(render_embed, chunked)
+    return emb.reshape((n,) + emb.shape[2:])
+
+
+def potential_of_embeddings(rz: RewardZero, emb: jax.Array, s0_emb: jax.Array) -> jax.Array:
+    """Phi[B] of a CLIP potential from the states' embeddings and their episodes' s0 ones."""
+    cfg, text = rz.config, rz.text
+    if cfg.potential == "clip_direct":
+        return pot.clip_direct_potential(emb, jnp.asarray(text.goal), s0_emb, cfg.alpha)
+    if cfg.potential == "vlmrm":
+        return pot.vlmrm_potential(
+            emb, jnp.asarray(text.goal_embs), jnp.asarray(text.baseline_embs), cfg.vlmrm_alpha
+        )
+    return pot.caption_potential(emb, jnp.asarray(text.goal))
+
+
+def episode_stats(em: dict, phi: jax.Array, act: jax.Array, n: jax.Array) -> dict:
+    """Running ``EPISODE_STAT_KEYS`` of an episode after its ``n``-th step (n = 1 restarts)."""
+    first = n <= 1.0
+    return {
+        "potential/mean": em["potential/mean"] + (phi - em["potential/mean"]) / n,
+        "potential/min": jnp.where(first, phi, jnp.minimum(em["potential/min"], phi)),
+        "potential/max": jnp.where(first, phi, jnp.maximum(em["potential/max"], phi)),
+        "activation/mean": em["activation/mean"] + (act - em["activation/mean"]) / n,
+    }
 
 
 class AnyStateAutoReset(brax_training.AutoResetWrapper):
