@@ -152,8 +152,9 @@ def _reference(config: ExperimentConfig, env: Any) -> tuple[Any, Any] | None:
     except (episode_store.MissingEpisodesError, episode_store.StaleEpisodesError) as e:
         raise ValueError(
             f"tau_mode='relative' needs the potential's rise from start to goal, and task "
-            f"{config.task!r} has no usable stored reference episodes ({e}); set reward.tau_span "
-            "(docs/reward.md, 'When does the completion bonus fire?')") from None
+            f"{config.task!r} has no usable stored reference episodes ({e}); set "
+            "RewardZeroConfig.tau_span (reward.tau_span; docs/reward.md, 'When does the "
+            "completion bonus fire?')") from None
 
 
 def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: Any = None,

@@ -10,6 +10,7 @@ from rzjax import clip, train_cli
 from rzjax.clip import RANDOM_FIXTURE_LABEL
 from rzjax.logging_utils import read_csv
 from rzjax.plots import mean_std_curve, plot_compare
+from rzjax.registry import ppo_config
 
 SMALL = [
     "--task", "point_mass", "--reward", "dense+zero", "--clip", "tiny-random",
@@ -41,8 +42,13 @@ def test_cli_smoke_run_and_resume(tmp_path, capsys):
     keys = set().union(*rows)
     for k in ("eval/success_once", "eval/success_at_end", "eval/return", "training/v_loss",
               "training/policy_loss", "training/entropy_loss", "training/kl_mean",
-              "episode/reward/zero", "episode/potential", "env_steps_per_s"):
+              "episode/reward/zero", "episode/potential", "env_steps_per_s",
+              "episode/potential/mean", "episode/potential/min", "episode/potential/max",
+              "episode/activation/mean"):
         assert k in keys, k
+    assert all(r["episode/potential/min"] <= r["episode/potential/mean"]
+               <= r["episode/potential/max"] for r in rows if "episode/potential/mean" in r)
+    assert _json(os.path.join(run, "metadata.json"))["tau_span"] is None  # absolute tau
     final = _json(os.path.join(run, "final.json"))
     assert {"success_once", "success_at_end", "return"} <= set(final)
     assert final["reward_model"] == clip.describe(clip.load("tiny-random").config)
@@ -98,3 +104,15 @@ def test_many_envs_on_cpu_get_a_note(tmp_path, capsys):
     code = train_cli.main(["--task", "push_cube", "--reward", "dense", "--out", str(tmp_path),
                            "--no-progress", "--num-envs", "8"])
     assert "envs on a CPU" not in capsys.readouterr().err
+
+
+def test_tau_mode_flag_and_relative_clip_without_reference(tmp_path, capsys):
+    args = train_cli.build_parser().parse_args(["--task", "point_mass", "--tau-mode", "relative"])
+    _, rz = train_cli.configs_from_args(args, ppo_config)
+    assert rz.tau_mode == "relative" and rz.tau_span is None
+    # point_mass has no stored reference episodes: one line naming the fix, no traceback
+    code = train_cli.main(SMALL + ["--steps", "100", "--tau-mode", "relative",
+                                   "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code != 0 and "Traceback" not in err
+    assert "reward.tau_span" in err and "point_mass" in err

@@ -17,6 +17,7 @@ import numpy as np
 
 from rzjax.completion import episode_store as store
 from rzjax.completion.episodes import keyframe_data, stored_fingerprint, task_fingerprint
+from rzjax.completion.paper import TASK_ORDER
 
 __all__ = ["reference_states"]
 
@@ -27,6 +28,9 @@ def reference_states(name: str, env: Any, path: Path | None = None) -> tuple[Any
     ``env`` is the task as trained; episodes stored for another model or config are refused
     (``StaleEpisodesError``), as is a task without stored episodes (``MissingEpisodesError``).
     """
+    if name not in TASK_ORDER:
+        raise store.MissingEpisodesError(
+            f"only the completion-sense tasks ({', '.join(TASK_ORDER)}) have stored episodes")
     entry = store.read_store(path or store.default_store_path(), name,
                              stored_fingerprint(task_fingerprint(name, env)))
     states = [ep["states"] for ep in entry["episodes"]]
