@@ -39,6 +39,8 @@ def run(argv, capsys):
         (["--tasks", "push_cube,nope"], ["--tasks", "nope", "push_cube"]),
         (["--first-seed", "4"], ["--first-seed 4", "--live-episodes"]),
         (["--vlmrm-alpha", "2"], ["--vlmrm-alpha 2", "[0, 1]"]),
+        (["--k", "0"], ["--k 0", "> 0"]),
+        (["--tau", "nan"], ["--tau nan", "finite"]),
     ],
 )
 def test_bad_flag_is_one_line(argv, names, capsys):

@@ -5,6 +5,7 @@ Its renderer paints a bar whose length is x, and the embedder is a fixed random 
 pooled pixels, so potentials are deterministic and known to track x.
 """
 
+import json
 from types import SimpleNamespace
 
 import jax
@@ -182,6 +183,25 @@ def test_pipeline_writes_tables_and_figures(tmp_path):
     csv = paths["table"].read_text().splitlines()
     assert csv[0].startswith("variant,method,label,source,clip")
     assert sum(",quoted," in line for line in csv) == 4
+    # the completion bonus at the keyframes: sigma recomputed here, one line per task
+    assert "### Completion bonus at the keyframes (clip_direct_a0.7)" in md
+    bonus = json.loads(paths["json"].read_text())["completion_bonus"]
+    assert [r["task"] for r in bonus] == ["push_cube", "stack_cube"]
+    for r in bonus:
+        score = next(s for s in res.paper["clip_direct_a0.7"] if s.task == r["task"])
+        phi = np.asarray(score.potentials, np.float64)
+        sig = 1.0 / (1.0 + np.exp(-cfg.k * (phi - cfg.tau)))
+        np.testing.assert_allclose(r["episodes"][0]["sigma_absolute"], sig, rtol=1e-4, atol=1e-7)
+        assert r["inert"] == (sig[-1] < 0.01)
+        word = "**inert**" if r["inert"] else "fires"
+        assert f"- {r['task']}: the bonus {word} at the 100 % frame" in md
+        span = phi[-1] - phi[0]
+        if span > 0:
+            assert r["tau_span"] == pytest.approx(span, rel=1e-6)
+            rel = 1.0 / (1.0 + np.exp(-cfg.k * ((phi - phi[0]) / span - cfg.tau)))
+            np.testing.assert_allclose(r["episodes"][0]["sigma_relative"], rel, rtol=1e-4)
+        else:
+            assert r["tau_span"] is None and "No relative τ" in md
 
 
 def test_caption_method_is_pluggable(tmp_path):

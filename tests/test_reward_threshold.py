@@ -166,3 +166,26 @@ def test_logged_episode_stats_match_numpy():
     assert line == (f" phi {m:.3f} [{lo:.3f}, {hi:.3f}] "
                     f"sigma {np.mean(want['activation/mean']):.3f}")
     assert potential_text({"eval/return": 1.0}) == ""
+
+
+def test_reference_states_of_push_cube_are_its_start_and_goal():
+    from brax.envs.base import State
+
+    from rzjax import registry
+    from rzjax.completion import episode_store
+    from rzjax.completion.reference import reference_states
+
+    env = registry.make("push_cube")
+    start, goal = reference_states("push_cube", env)
+
+    def progress(data):
+        one = jax.tree_util.tree_map(lambda x: x[0], data)
+        return float(env.progress(State(one, jnp.zeros(1), 0.0, 0.0, {}, {})))
+
+    assert start.qpos.shape[0] == goal.qpos.shape[0] == 1  # the paper set: one episode
+    assert progress(start) < 0.05 and progress(goal) >= 0.97
+    changed = registry.make("push_cube", terminate_on_success=True)
+    with pytest.raises(episode_store.StaleEpisodesError):
+        reference_states("push_cube", changed)
+    with pytest.raises(episode_store.MissingEpisodesError, match="completion-sense tasks"):
+        reference_states("point_mass", PointMass())
