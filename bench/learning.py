@@ -108,7 +108,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
                              **reward_over})
     config = experiment(task, reward, seed=seed, reward_config=rz, clip=args.clip,
                         task_overrides=task_over, final_eval_envs=args.final_eval_envs,
-                        train_metrics=False, **ppo_over)
+                        train_metrics=args.train_metrics, **ppo_over)
     record = {"task": task, "variant": name, "reward": reward, "seed": seed,
               "reward_model": None, "task_overrides": task_over,
               "reward_overrides": reward_over,
@@ -341,6 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timing", default=None, choices=list(TIMINGS),
                    help="label of the runs' timings (default: exclusive, or shared with "
                         "--shared-gpu; the CPU lane passes cpu)")
+    p.add_argument("--train-metrics", action="store_true",
+                   help="log the training episodes' metrics into the rows (Phi and sigma "
+                        "statistics among them; one host callback per PPO update)")
     p.add_argument("--out", default="results/learning")
     p.add_argument("--summarize", action="store_true", help="only rebuild the summary")
     p.add_argument("--no-summary", action="store_true",

@@ -5,7 +5,7 @@
 are in ``rzjax.reward.potentials`` (Phi) and ``rzjax.reward.shaping`` (R from Phi).
 """
 
-from rzjax.reward import potentials, shaping
+from rzjax.reward import calibration, potentials, shaping
 from rzjax.reward.config import RewardZeroConfig, describe
 from rzjax.reward.embedder import ClipEmbedder, Embedder
 from rzjax.reward.reward_zero import RewardZero, UnshapedEval
@@ -19,6 +19,7 @@ __all__ = [
     "RewardZeroConfig",
     "RewardZeroEnv",
     "UnshapedEval",
+    "calibration",
     "describe",
     "potentials",
     "shaping",
