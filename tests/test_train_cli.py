@@ -126,8 +126,10 @@ def test_tau_mode_flag_and_relative_clip_without_reference(tmp_path, capsys):
     (cfg,) = train_cli.experiment_configs(parser.parse_args(
         ["--task", "point_mass", "--set", "reward.tau_span=0.2"]))
     assert cfg.reward.tau_mode == "absolute" and cfg.reward.tau_span == 0.2  # the default
-    code = train_cli.main(["--task", "point_mass", "--tau-mode", "fraction"])
-    assert code == 2 and "--tau-mode" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        train_cli.main(["--task", "point_mass", "--tau-mode", "fraction"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and len(err.strip().splitlines()) == 1 and "--tau-mode" in err
     # point_mass has no stored reference episodes: one line naming the fix, no traceback
     code = train_cli.main(SMALL + ["--steps", "100", "--tau-mode", "relative",
                                    "--out", str(tmp_path)])
