@@ -22,7 +22,7 @@ from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 from rzjax.run_folder import ResumePoint, atomic_write_json
 
 __all__ = ["Checkpointer", "CompileTime", "EvalLines", "ProgressBar", "RunFolder",
-           "eval_line", "final_line", "run_metadata"]
+           "eval_line", "final_line", "potential_text", "run_metadata", "threshold_text"]
 
 # jax.monitoring events of tracing, lowering and XLA compilation (jax._src.dispatch).
 COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
@@ -43,6 +43,24 @@ def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str
             "final_eval_envs": cfg.final_eval_envs,
             "goal": list(cfg.goal) or [getattr(env, "goal", "")],
             "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
+
+
+def threshold_text(rc: Any) -> str:
+    """One line saying where the completion bonus sigma(k (Phi_hat - tau)) is read."""
+    if rc.tau_mode == "absolute":
+        return f"sigma({rc.k:g} (Phi - {rc.tau:g})) (tau_mode=absolute)"
+    return (f"sigma({rc.k:g} ((Phi - Phi(s0)) / {rc.tau_span:.4g} - {rc.tau:g})) "
+            f"(tau_mode=relative, tau_span={rc.tau_span:.4g})")
+
+
+def potential_text(row: dict[str, float]) -> str:
+    """`` phi mean [min, max] sigma mean`` of a row's training episodes ('' without them)."""
+    keys = ("episode/potential/mean", "episode/potential/min", "episode/potential/max",
+            "episode/activation/mean")
+    if not all(k in row for k in keys):
+        return ""
+    mean, lo, hi, act = (row[k] for k in keys)
+    return f" phi {mean:.3f} [{lo:.3f}, {hi:.3f}] sigma {act:.3f}"
 
 
 class RunFolder(Callback):
@@ -67,6 +85,8 @@ class RunFolder(Callback):
         self.tag = run.tag
         meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None,
                 "trained_steps": run.end_step}
+        if run.reward_config is not None:  # the span a relative tau used (measured or set)
+            meta["tau_span"] = run.reward_config.tau_span
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
@@ -141,12 +161,13 @@ class Checkpointer(Callback):
 
 
 def eval_line(tag: str, row: dict[str, float]) -> str:
-    """One evaluation row as a log line: step, env steps/s and the three success metrics."""
+    """One evaluation row as a log line: step, env steps/s, the three success metrics and,
+    with Reward-Zero, its training episodes' Phi and sigma (``potential_text``)."""
     nan = float("nan")
     return (f"[{tag}] step {int(row['step'])}: sps {row.get('env_steps_per_s', nan):.0f} "
             f"success_once {row.get('eval/success_once', nan):.3f} "
             f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
-            f"return {row.get('eval/return', nan):.3f}")
+            f"return {row.get('eval/return', nan):.3f}" + potential_text(row))
 
 
 def final_line(tag: str, result: TrainResult) -> str:
@@ -167,8 +188,10 @@ class EvalLines(Callback):
         self.tag = ""
 
     def on_start(self, run: RunInfo) -> None:
-        """Remember the run's tag."""
+        """Remember the run's tag; log where the completion bonus is read (Reward-Zero)."""
         self.tag = run.tag
+        if run.reward_config is not None:
+            self.log(f"[{self.tag}] completion bonus: {threshold_text(run.reward_config)}")
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Log the row's headline numbers (the untrained step-0 row too)."""
@@ -239,6 +262,9 @@ class ProgressBar(Callback):
         total = run.end_step or run.config.ppo.num_timesteps
         self.bar = tqdm(total=total, initial=self.last, desc=self.tag,
                         unit="step", unit_scale=True, file=sys.stdout)
+        rc = run.reward_config
+        if self.lines and rc is not None:
+            self.bar.write(f"[{self.tag}] completion bonus: {threshold_text(rc)}")
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Advance the bar and print the row's headline numbers."""

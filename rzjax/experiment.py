@@ -156,6 +156,7 @@ class RunInfo:
     # The env step training ends at: Brax trains whole epochs, so num_timesteps rounded up
     # (``PPOConfig.trained_steps``); None: not known (a RunInfo built by hand).
     end_step: int | None = None
+    reward_config: Any = None  # the RewardZeroConfig as built (a relative tau's span filled in)
 
     @property
     def tag(self) -> str:

@@ -57,6 +57,26 @@ def test_plan_errors_name_the_line(lane, tmp_path):
         lane.parse_plan(_plan(tmp_path, "lonely\n"))
 
 
+def test_tau_plan_builds_its_reward_configs(lane):
+    from rzjax.overrides import parse_variant
+    from rzjax.reward.config import RewardZeroConfig
+
+    runs = lane.expand(lane.parse_plan(os.path.join(BENCH, "plans", "cpu_push_cube_tau.txt")))
+    assert sorted(r.name for r in runs) == sorted(
+        f"push_cube__{v}__dense_zero__seed{s}" for v in ("tauabs", "taurel") for s in (0, 1, 2))
+    configs = {}
+    for r in runs:
+        argv = list(r.argv)
+        assert "--train-metrics" in argv and r.steps == 1600000
+        name, task_over, ppo_over, reward_over = parse_variant(argv[argv.index("--variant") + 1])
+        assert task_over == {} and ppo_over == {}
+        configs[name] = RewardZeroConfig(potential="oracle", **reward_over)
+    for cfg in configs.values():  # the oracle rescaled into CLIP-direct's range
+        assert (cfg.oracle_start, cfg.oracle_goal) == (-0.15, 0.05)
+    assert configs["tauabs"].tau_mode == "absolute"
+    assert configs["taurel"].tau_mode == "relative"
+
+
 def test_run_state_and_estimate(lane, tmp_path):
     runs = tmp_path / "runs"
     runs.mkdir()

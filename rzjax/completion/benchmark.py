@@ -42,6 +42,7 @@ from rzjax.completion.evaluator import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
 from rzjax.completion.paper import TASK_ORDER
 from rzjax.render.options import MAX_RESOLUTION
+from rzjax.reward.config import RewardZeroConfig
 
 __all__ = ["PAPER_SOURCES", "BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
 
@@ -78,6 +79,8 @@ class BenchConfig:
     skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
     max_attempts: int | None = None  # seeds tried per task; None = 2x needed (>= needed + 2)
     paper_episodes: str = "stored"  # one of PAPER_SOURCES
+    tau: float = RewardZeroConfig.tau  # the completion bonus the report evaluates (bonus.py)
+    k: float = RewardZeroConfig.k
 
     def __post_init__(self):
         validate.check_fields(self, _RULES)
@@ -115,6 +118,8 @@ _RULES = {
                                lambda v: all(validate.is_sentence(s) for _, s in v)),
     "max_attempts": validate.at_least(1),
     "paper_episodes": validate.one_of(PAPER_SOURCES),
+    "tau": validate.ANY,
+    "k": validate.above(0),
 }
 
 

@@ -8,7 +8,7 @@ are in ``rzjax.reward.potentials`` (Phi) and ``rzjax.reward.shaping`` (R from Ph
 from rzjax import quiet_imports
 
 with quiet_imports.quiet():  # brax imports mujoco.mjx, which prints optional-backend notices
-    from rzjax.reward import potentials, shaping
+    from rzjax.reward import calibration, potentials, shaping
     from rzjax.reward.config import RewardZeroConfig, describe
     from rzjax.reward.embedder import ClipEmbedder, Embedder
     from rzjax.reward.reward_zero import RewardZero, UnshapedEval
@@ -22,6 +22,7 @@ __all__ = [
     "RewardZeroConfig",
     "RewardZeroEnv",
     "UnshapedEval",
+    "calibration",
     "describe",
     "potentials",
     "shaping",
