@@ -138,17 +138,21 @@ def plot_comparison(task: str, variant: str, dense: list[dict], zero: list[dict]
         y = np.asarray([[row.get("eval/success_once", np.nan) for row in r["rows"][:n]]
                         for r in runs])
         m, s = y.mean(0), y.std(0)
-        line, = ax.plot(x / 1e6, m, label=f"{label} ({len(runs)} seeds)")
-        ax.fill_between(x / 1e6, m - s, m + s, color=line.get_color(), alpha=0.2)
+        line, = ax.plot(x / 1e6, m, label=f"{label} ({len(runs)} seeds; thin: each seed)")
+        # Success is a rate: the band stops at 0 and 1, and the seeds show what the std hides.
+        ax.fill_between(x / 1e6, np.clip(m - s, 0, 1), np.clip(m + s, 0, 1),
+                        color=line.get_color(), alpha=0.2)
+        for seed_y in y:
+            ax.plot(x / 1e6, seed_y, color=line.get_color(), lw=0.7, alpha=0.45)
     ax.set_xlabel("env steps (M)")
     ax.set_ylabel("eval success_once")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")
     model = zero[0].get("reward_model", "")
     potential = "oracle potential" if str(model).startswith("oracle") else model
-    fig.suptitle(f"{task} ({variant}): dense vs dense + Reward-Zero ({potential}), "
-                 f"mean ± std; {zero[0].get('card')}", fontsize=9)
+    fig.suptitle(f"{task} ({variant}): dense vs dense + Reward-Zero ({potential})\n"
+                 f"success_once, mean ± std over seeds; {zero[0].get('card')}", fontsize=9)
     with atomic.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     return path
