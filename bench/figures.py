@@ -85,7 +85,7 @@ def learning_series(path: str) -> tuple[list[tuple[str, np.ndarray, np.ndarray]]
                            np.array([r.get("eval/success_once", np.nan) for r in rows])))
         return series, f"{run['card']}, {run.get('date', '')}", False
     if os.path.isdir(path) or path.endswith("metrics.csv"):
-        from rzjax.logging_utils import read_csv
+        from rzjax.metrics_log import read_csv
 
         rows = read_csv(os.path.join(path, "metrics.csv") if os.path.isdir(path) else path)
         return [(os.path.basename(os.path.dirname(os.path.abspath(path))),

@@ -18,8 +18,9 @@ import sys
 import time
 from typing import Any
 
+from rzjax import atomic
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
-from rzjax.run_folder import ResumePoint, atomic_write_json
+from rzjax.run_folder import ResumePoint
 
 __all__ = ["Checkpointer", "CompileTime", "EvalLines", "ProgressBar", "RunFolder",
            "eval_line", "final_line", "run_metadata"]
@@ -62,7 +63,7 @@ class RunFolder(Callback):
 
     def on_start(self, run: RunInfo) -> None:
         """Write metadata.json (atomically) and open the logger with the kept rows."""
-        from rzjax.logging_utils import RunLogger
+        from rzjax.metrics_log import RunLogger
 
         self.tag = run.tag
         meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None,
@@ -78,7 +79,7 @@ class RunFolder(Callback):
         self.metadata = meta
         self.requested = run.config.ppo.num_timesteps  # this run's ask (a resume may change it)
         os.makedirs(self.out_dir, exist_ok=True)
-        atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
+        atomic.write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         header = (f"task={meta['task']} reward={meta['reward']} seed={meta['seed']} "
                   f"reward_model={meta['reward_model']}")
         self.logger = RunLogger(self.out_dir, header, self.start.rows)
@@ -95,11 +96,11 @@ class RunFolder(Callback):
         trained = int(result.final_eval.get("steps", meta.get("trained_steps") or 0))
         if trained != meta.get("trained_steps"):  # the record states what happened
             self.metadata = meta = {**meta, "trained_steps": trained}
-            atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
+            atomic.write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
                  "reward": meta["reward"], "seed": meta["seed"],
                  "num_timesteps": self.requested}
-        atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
+        atomic.write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()
         if self.start.claim is not None:

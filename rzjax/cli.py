@@ -3,16 +3,18 @@
     from rzjax.cli import OneLineParser, run_main
 
     def _main(argv) -> int:
-        args = OneLineParser(prog="python -m rzjax.something", description=...).parse_args(argv)
+        args = OneLineParser(prog=PROG, description=...).parse_args(argv)
         ...
 
     def main(argv=None) -> int:
-        return run_main(_main, argv)
+        return run_main(_main, argv, prog=PROG)
 
-A bad flag is one line on stderr and exit code 2 (``OneLineParser``, which also adds
-``--debug``). ``run_main`` turns the exceptions a user can cause and fix (bad values, missing
-or unreadable files, missing optional packages, ``rzjax.errors.UserError``) into one line and
-exit code 1; anything else is a bug and keeps its traceback. ``--debug`` on the command line or
+One convention for every command line: a bad flag, or a flag value the command's own checks
+refuse (``rzjax.errors.UsageError``), is one line ``PROG: error: MESSAGE (see --help)`` and exit
+code 2 (``OneLineParser``, which also adds ``--debug``). ``run_main`` turns the other exceptions
+a user can cause and fix (bad values, missing or unreadable files, missing optional packages,
+``rzjax.errors.UserError``) into one line ``error: MESSAGE`` and exit code 1; anything else is
+a bug and keeps its traceback. ``--debug`` on the command line or
 ``RZJAX_DEBUG=1`` re-raises everything as is. This module imports nothing heavy, so every
 command line can use it before importing jax.
 """
@@ -25,7 +27,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from rzjax import quiet_imports, xla_cpu
-from rzjax.errors import UserError
+from rzjax.errors import UsageError, UserError
 
 DEBUG_FLAG = "--debug"
 DEBUG_ENV = "RZJAX_DEBUG"
@@ -37,7 +39,7 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, what shells report for Ctrl-C
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError, ValueError, OSError, ImportError)
 
 __all__ = ["DEBUG_ENV", "USER_ERRORS", "HelpFormatter", "OneLineParser", "debug_enabled",
-           "one_line", "run_main"]
+           "one_line", "run_main", "usage_line"]
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -69,7 +71,12 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         """Print ``prog: error: message (see --help)`` and exit 2."""
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+        self.exit(EXIT_USAGE, usage_line(self.prog, message))
+
+
+def usage_line(prog: str, message: str) -> str:
+    """How every rzjax command line reports bad usage (argparse's and its own checks')."""
+    return f"{prog}: error: {message} (see --help)\n"
 
 
 def debug_enabled(argv: Sequence[str] | None = None) -> bool:
@@ -95,7 +102,10 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: Sequence[str]
              *, prog: str | None = None, debug: bool | None = None,
              errors: tuple[type[BaseException], ...] = USER_ERRORS,
              on_interrupt: Callable[[], str] | None = None) -> int:
-    """Call `main(argv)`; print `[prog: ]error: <msg>` for `errors`; the exit code (0, 1, 130).
+    """Call `main(argv)`; the exit code (0, 1, 2, 130).
+
+    A ``UsageError`` prints ``usage_line(prog, msg)`` (`prog` defaults to the script's name, as
+    argparse's does) and returns 2; the other `errors` print ``error: <msg>`` and return 1.
 
     Before `main` runs, mujoco.mjx's optional-backend notices are filtered out of stdout
     (`rzjax.quiet_imports`) and the fast XLA:CPU settings are set (`rzjax.xla_cpu`).
@@ -116,9 +126,15 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: Sequence[str]
         detail = on_interrupt() if on_interrupt is not None else ""
         print(f"interrupted{': ' + detail if detail else ''}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except UsageError as e:
+        if debug:
+            raise
+        name = prog or os.path.basename(sys.argv[0])
+        print(usage_line(name, one_line(e)), end="", file=sys.stderr)
+        return EXIT_USAGE
     except errors as e:
         if debug:
             raise
-        print(f"{prog + ': ' if prog else ''}error: {one_line(e)}", file=sys.stderr)
+        print(f"error: {one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
     return 0 if code is None else int(code)

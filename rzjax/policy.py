@@ -13,21 +13,17 @@ looks every initialiser name up), so that copy leaves them out: they default to 
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from rzjax import atomic, quiet_imports
+from rzjax import quiet_imports
 from rzjax.errors import UserError
+from rzjax.run_folder import BRAX_PPO_CONFIG
 
 __all__ = ["BRAX_PPO_CONFIG", "LoadedPolicy", "find_checkpoint", "load_policy",
            "make_policy_factory", "save_checkpoint"]
 
-BRAX_PPO_CONFIG = "ppo_network_config.json"  # brax.training.agents.ppo.checkpoint's file name
-# brax.training.checkpoint._KERNEL_INIT_FN_KEYWORDS, plus the kwargs that go with them.
-_INIT_KEYS = ("policy_network_kernel_init_fn", "value_network_kernel_init_fn",
-              "q_network_kernel_init_fn", "mean_kernel_init_fn")
 
 
 class LoadedPolicy(NamedTuple):
@@ -53,19 +49,6 @@ def make_policy_factory(network_factory: Callable, observation_size: Any, action
     network = network_factory(observation_size, action_size,
                               preprocess_observations_fn=normalize)
     return ppo_networks.make_inference_fn(network)
-
-
-def write_ppo_network_config(path: str) -> None:
-    """Write, into checkpoint folder ``path``, the network config Brax's PPO ``load_policy``
-    reads: Brax's generic ``config.json`` without the ``None`` kernel-init keys its loader
-    cannot read back."""
-    with open(os.path.join(path, "config.json"), encoding="utf-8") as f:
-        saved = json.load(f)
-    kwargs = saved.get("network_factory_kwargs", {})
-    for key in _INIT_KEYS:
-        if kwargs.get(key) is None:
-            kwargs.pop(key, None)
-    atomic.write_json(os.path.join(path, BRAX_PPO_CONFIG), saved)
 
 
 def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:

@@ -34,9 +34,15 @@ CHECKPOINT_MARKERS = ("commit_success.txt", "_METADATA", "config.json")
 # Config fields that may change on resume (the budget and the evaluation schedule).
 RESUMABLE_CHANGES = {"num_timesteps", "num_evals"}
 
-__all__ = ["PYTHON_NAMES", "CheckpointWriteError", "OptionNames", "ResumePoint",
-           "RunExistsError", "atomic_write", "checkpoint_complete", "code_version",
-           "newest_good_checkpoint", "prepare", "remove", "save_checkpoint"]
+__all__ = ["BRAX_PPO_CONFIG", "PYTHON_NAMES", "CheckpointWriteError", "OptionNames",
+           "ResumePoint", "RunExistsError", "checkpoint_complete", "code_version",
+           "newest_good_checkpoint", "prepare", "remove", "save_checkpoint",
+           "write_ppo_network_config"]
+
+BRAX_PPO_CONFIG = "ppo_network_config.json"  # brax.training.agents.ppo.checkpoint's file name
+# brax.training.checkpoint._KERNEL_INIT_FN_KEYWORDS, plus the kwargs that go with them.
+_INIT_KEYS = ("policy_network_kernel_init_fn", "value_network_kernel_init_fn",
+              "q_network_kernel_init_fn", "mean_kernel_init_fn")
 
 
 class RunExistsError(UserError):
@@ -66,16 +72,6 @@ class ResumePoint(NamedTuple):
     rows: list[dict[str, float]]
     metadata: dict[str, Any] | None  # the recorded metadata of the resumed run
     claim: Claim | None = None  # this process's claim on the folder (``rzjax.claim``)
-
-
-def atomic_write(path: str, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (``rzjax.atomic.write_text``)."""
-    atomic.write_text(path, text)
-
-
-def atomic_write_json(path: str, obj: Any) -> None:
-    """``atomic_write`` of ``obj`` as indented JSON."""
-    atomic.write_json(path, obj)
 
 
 def code_version() -> str:
@@ -219,7 +215,7 @@ def prepare(out_dir: str, metadata: dict[str, Any], *, resume: bool, overwrite: 
 
 def _prepare_claimed(out_dir: str, metadata: dict[str, Any], resume: bool, overwrite: bool,
                      log, names: OptionNames) -> ResumePoint:
-    from rzjax.logging_utils import read_csv
+    from rzjax.metrics_log import read_csv
 
     if _holds_run(out_dir):
         if overwrite:
@@ -273,8 +269,6 @@ def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
     try:
         with noise.contained():
             brax_ckpt.save(staging, step, params, config)
-        from rzjax.policy import write_ppo_network_config
-
         write_ppo_network_config(os.path.join(staging, f"{step:012d}"))
         remove(final)
         os.replace(os.path.join(staging, f"{step:012d}"), final)
@@ -284,6 +278,19 @@ def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return final
+
+
+def write_ppo_network_config(path: str) -> None:
+    """Write, into checkpoint folder ``path``, the network config Brax's PPO ``load_policy``
+    reads: Brax's generic ``config.json`` without the ``None`` kernel-init keys its loader
+    cannot read back."""
+    with open(os.path.join(path, "config.json"), encoding="utf-8") as f:
+        saved = json.load(f)
+    kwargs = saved.get("network_factory_kwargs", {})
+    for key in _INIT_KEYS:
+        if kwargs.get(key) is None:
+            kwargs.pop(key, None)
+    atomic.write_json(os.path.join(path, BRAX_PPO_CONFIG), saved)
 
 
 def failure_reason(e: BaseException) -> str:

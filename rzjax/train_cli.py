@@ -19,6 +19,7 @@ import textwrap
 from typing import Any
 
 from rzjax import validate
+from rzjax.caches import configure_compilation_cache
 from rzjax.cli import one_line, run_main
 from rzjax.errors import UserError
 from rzjax.experiment import REWARD_MODES, ExperimentConfig
@@ -93,7 +94,7 @@ def settings_lines(config: ExperimentConfig) -> list[str]:
 
 def weights_message(e) -> str:
     """A ``WeightsUnavailableError`` in three lines that name this command's flags only."""
-    from rzjax.clip.convert import hub_offline
+    from rzjax.clip.conversion import hub_offline
 
     skip = "" if hub_offline() else "; HF_HUB_OFFLINE=1 skips the hub"
     return (f"error: CLIP {e.model} weights are not in the cache and cannot be downloaded "
@@ -136,9 +137,7 @@ def _run(argv, progress) -> int:
 
         if args.distributed:
             jax.distributed.initialize()
-        if args.compilation_cache:
-            jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        configure_compilation_cache(args.compilation_cache)
         for c in configs:
             c.ppo.validate(jax.device_count())
     except (ValueError, UserError) as e:
@@ -248,7 +247,7 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
 
 
 def _compare(out: str, task: str, modes_run, labels, results) -> None:
-    from rzjax import plots, run_folder
+    from rzjax import atomic, plots
 
     seeds = len(results[modes_run[0]])
     title = (f"{task}: {' vs '.join(modes_run)} ({seeds} seeds; "
@@ -256,7 +255,7 @@ def _compare(out: str, task: str, modes_run, labels, results) -> None:
     path = plots.plot_compare({m: [r.metrics for r in rs] for m, rs in results.items()},
                               os.path.join(out, "compare.png"), title)
     summary = {m: [r.final_eval for r in rs] for m, rs in results.items()}
-    run_folder.atomic_write_json(os.path.join(out, "compare_summary.json"), summary)
+    atomic.write_json(os.path.join(out, "compare_summary.json"), summary)
     print(f"comparison plot: {path}")
 
 

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import os
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
-from rzjax import atomic
+from rzjax import atomic, caches
 
 
 def cache_dir() -> Path:
     """``$RZJAX_CACHE_DIR/robots`` or ``~/.cache/rzjax/robots``."""
-    root = os.environ.get("RZJAX_CACHE_DIR") or Path.home() / ".cache" / "rzjax"
-    return Path(root) / "robots"
+    return Path(caches.cache_root("robots"))
 
 
 def example_robot_data_dir() -> Path:

@@ -93,7 +93,7 @@ def test_run_folder_files(tmp_path, plant):
     for row in ROWS:
         rf.on_eval(row)
     rf.on_end(TrainResult(None, None, ROWS, {"success_once": 0.5, "steps": 10.0}))
-    run_folder.atomic_write_json(str(out / "compare_summary.json"), {"dense": []})
+    atomic.write_json(str(out / "compare_summary.json"), {"dense": []})
     assert not start.claim.active  # released when the run ended
 
 
@@ -182,7 +182,7 @@ def test_clip_cache_entry_replaces_a_planted_link(tmp_path, monkeypatch):
 
     from rzjax import clip
     from rzjax.clip import config as clip_config
-    from rzjax.clip import convert as convert_mod
+    from rzjax.clip import conversion as convert_lib
     from rzjax.clip import hub
     from rzjax.clip.checkpoint import expected_keys
 
@@ -194,7 +194,7 @@ def test_clip_cache_entry_replaces_a_planted_link(tmp_path, monkeypatch):
     src = tmp_path / "download.safetensors"
     save_file(sd, str(src))
     monkeypatch.setattr(hub, "model", lambda name: clip_config._Model(tiny, "owner/repo"))
-    monkeypatch.setattr(convert_mod, "download", lambda *a, **k: str(src))
+    monkeypatch.setattr(convert_lib, "download", lambda *a, **k: str(src))
     root = tmp_path / "cache"
     target = root / hub.cache_key("x", "owner/repo", "open_clip_model.safetensors", None)
     target.parent.mkdir(parents=True)

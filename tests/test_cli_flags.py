@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from rzjax import overrides, train_cli, train_flags
-from rzjax.clip import convert as clip_convert
+from rzjax.clip import conversion as clip_conversion
 from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
 from rzjax.registry import ppo_config
@@ -169,7 +169,7 @@ def test_offline_weights_fail_fast_in_three_lines(tmp_path, monkeypatch, capsys)
         raise OSError("not cached")
 
     monkeypatch.setattr(huggingface_hub, "hf_hub_download", no_hub)
-    monkeypatch.setattr(clip_convert, "hub_unreachable",
+    monkeypatch.setattr(clip_conversion, "hub_unreachable",
                         lambda *a: "ConnectError: [Errno -2] Name or service not known")
     monkeypatch.setenv("RZJAX_CACHE_DIR", str(tmp_path / "empty"))
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
@@ -189,7 +189,7 @@ def test_offline_weights_fail_fast_in_three_lines(tmp_path, monkeypatch, capsys)
     assert used <= _options(train_cli.build_parser()), used
     # with HF_HUB_OFFLINE set, the hub is not even probed
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-    monkeypatch.setattr(clip_convert, "hub_unreachable", lambda *a: pytest.fail("probed"))
+    monkeypatch.setattr(clip_conversion, "hub_unreachable", lambda *a: pytest.fail("probed"))
     assert train_cli.main(["--task", "point_mass", "--out", str(tmp_path / "o")]) == 2
     assert "HF_HUB_OFFLINE is set" in capsys.readouterr().err
 

@@ -13,8 +13,10 @@ from clip_fixtures import random_tokens as make_tokens
 
 import rzjax.clip as clip
 from rzjax.clip import config as clip_config
+from rzjax.clip import conversion
 from rzjax.clip import convert as convert_mod
 from rzjax.clip.checkpoint import CheckpointError, state_dict_to_params
+from rzjax.clip.io import PickleRefusedError
 
 pytest.importorskip("transformers")
 CFG = clip.get_config("tiny")
@@ -64,18 +66,23 @@ def test_save_pretrained_safetensors_roundtrip(hf_model, reference, tmp_path, ca
     _assert_matches(loaded, reference)
 
 
-def test_pytorch_bin_needs_opt_in(hf_model, reference, tmp_path):
+def test_pytorch_bin_needs_opt_in(hf_model, reference, tmp_path, capsys):
     torch = pytest.importorskip("torch")
     # transformers 5 only writes safetensors; a pytorch_model.bin is a torch.save'd state dict.
     hf_model.save_pretrained(tmp_path / "hf")
     os.remove(tmp_path / "hf" / "model.safetensors")
     bin_path = tmp_path / "hf" / "pytorch_model.bin"
     torch.save(hf_model.state_dict(), bin_path)
-    with pytest.raises(FileNotFoundError, match="--allow-pickle"):
-        convert_mod.convert(str(tmp_path / "hf"), str(tmp_path / "out"))
-    with pytest.raises(ValueError, match="pickle"):
-        convert_mod.convert(str(bin_path), str(tmp_path / "out"))
-    convert_mod.convert(str(tmp_path / "hf"), str(tmp_path / "out"), allow_pickle=True)
+    # The library names its argument, the command line its flag.
+    with pytest.raises(PickleRefusedError, match="allow_pickle=True") as folder:
+        conversion.convert(str(tmp_path / "hf"), str(tmp_path / "out"))
+    assert folder.value.path == str(bin_path) and "--" not in str(folder.value)
+    with pytest.raises(PickleRefusedError, match="allow_pickle=True") as file:
+        conversion.convert(str(bin_path), str(tmp_path / "out"))
+    assert "--" not in str(file.value)
+    assert convert_mod.main([str(tmp_path / "hf"), "--out", str(tmp_path / "o")]) == 2
+    assert "pass --allow-pickle if you trust it" in capsys.readouterr().err
+    conversion.convert(str(tmp_path / "hf"), str(tmp_path / "out"), allow_pickle=True)
     _assert_matches(clip.load_dir(str(tmp_path / "out")), reference)
 
 
@@ -118,7 +125,7 @@ def test_checkpoint_errors_name_the_key(hf_model, tmp_path):
     # A file of another architecture, checked against a named config.
     path = _write_openai_file(hf_model, str(tmp_path / "m.safetensors"))
     with pytest.raises(CheckpointError, match=r"does not match ViT-B-32.*vision_width"):
-        convert_mod.convert(path, str(tmp_path / "out"), name="ViT-B-32")
+        conversion.convert(path, str(tmp_path / "out"), name="ViT-B-32")
     # Known buffers are tolerated.
     state_dict_to_params({**sd, "attn_mask": np.zeros((77, 77), np.float32)}, CFG)
 
@@ -160,6 +167,24 @@ def test_load_downloads_converts_and_caches(hf_model, reference, tmp_path, monke
     _assert_matches(again, reference)
 
 
+def test_download_failure_speaks_python_in_the_library_and_flags_in_the_cli(
+        tmp_path, monkeypatch, capsys):
+    def unavailable(*a, **k):
+        raise conversion.HubUnavailableError("ConnectionError: no network")
+
+    monkeypatch.setattr(conversion, "download", unavailable)
+    with pytest.raises(conversion.DownloadFailedError) as err:
+        conversion.convert("hf://owner/repo", str(tmp_path / "out"), revision="v2")
+    e = err.value
+    assert isinstance(e, OSError) and (e.repo_id, e.revision) == ("owner/repo", "v2")
+    assert "filename=, revision=" in str(e) and "--" not in str(e)
+    assert convert_mod.main(["hf://owner/repo", "--out", str(tmp_path / "o")]) == 1
+    err_line = capsys.readouterr().err
+    assert err_line.startswith("error: downloading open_clip_model.safetensors from "
+                               "huggingface.co/owner/repo (revision main) failed: ")
+    assert "--filename, --revision" in err_line and err_line.count("\n") == 1
+
+
 def test_load_offline_error_names_the_command(tmp_path, monkeypatch):
     import huggingface_hub
 
@@ -168,7 +193,7 @@ def test_load_offline_error_names_the_command(tmp_path, monkeypatch):
 
     monkeypatch.setattr(huggingface_hub, "hf_hub_download", offline)
     monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
-    monkeypatch.setattr(convert_mod, "hub_unreachable", lambda *a: None)  # the probe answers
+    monkeypatch.setattr(conversion, "hub_unreachable", lambda *a: None)  # the probe answers
     with pytest.raises(clip.WeightsUnavailableError) as err:
         clip.load("ViT-B-16", cache_dir=str(tmp_path), revision="refs/pr/3")
     msg = str(err.value)
@@ -197,7 +222,7 @@ def test_load_dir_rejects_corrupt_file(hf_model, tmp_path):
     from safetensors.numpy import load_file, save_file
 
     out = str(tmp_path / "out")
-    convert_mod.convert(_write_openai_file(hf_model, str(tmp_path / "m.safetensors")), out,
+    conversion.convert(_write_openai_file(hf_model, str(tmp_path / "m.safetensors")), out,
                         name="tiny")
     flat = load_file(os.path.join(out, "params.safetensors"))
     flat["visual.proj"] = np.zeros((2, 2), np.float32)

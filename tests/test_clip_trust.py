@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from rzjax import clip, train_cli
-from rzjax.clip import convert as convert_mod
-from rzjax.clip import hub
+from rzjax.clip import conversion, hub
 from rzjax.clip.checkpoint import expected_keys
 
 CFG = clip.get_config("tiny")
@@ -34,7 +33,7 @@ def _save(sd, path) -> str:
 @pytest.fixture
 def converted(tmp_path):
     """A converted tiny folder (params.safetensors + config.json)."""
-    return convert_mod.convert(_save(_state_dict(), tmp_path / "m.safetensors"),
+    return conversion.convert(_save(_state_dict(), tmp_path / "m.safetensors"),
                                str(tmp_path / "out"))
 
 
@@ -45,7 +44,7 @@ def test_convert_refuses_non_float_weights(tmp_path, dtype):
     path = _save(sd, tmp_path / "m.safetensors")
     with pytest.raises(ValueError, match=f"{path}: tensor 'visual.proj' has dtype "
                                          f"{np.dtype(dtype).name}, weights must be floating"):
-        convert_mod.convert(path, str(tmp_path / "out"))
+        conversion.convert(path, str(tmp_path / "out"))
     assert not (tmp_path / "out" / "params.safetensors").exists()
 
 

@@ -43,9 +43,9 @@ def run(argv, capsys):
 )
 def test_bad_flag_is_one_line(argv, names, capsys):
     code, lines = run(argv, capsys)
-    assert code not in (0, None)
+    assert code == 2  # argparse's and the command's own checks alike (rzjax.cli)
     assert len(lines) == 1, lines
-    assert lines[0].startswith("completion_sense: error: ")
+    assert lines[0].startswith("completion_sense: error: ") and lines[0].endswith("(see --help)")
     for name in names:
         assert name in lines[0], (name, lines[0])
 
@@ -54,7 +54,7 @@ def test_out_on_a_file_is_one_line(tmp_path, capsys):
     f = tmp_path / "report.md"
     f.write_text("not a folder")
     code, lines = run(["--out", str(f)], capsys)
-    assert code == 1 and len(lines) == 1 and "is a file; pass a folder" in lines[0], lines
+    assert code == 2 and len(lines) == 1 and "is a file; pass a folder" in lines[0], lines
 
 
 def test_debug_shows_the_traceback(capsys, monkeypatch):
@@ -64,7 +64,7 @@ def test_debug_shows_the_traceback(capsys, monkeypatch):
     with pytest.raises(UsageError, match="--bootstrap 5"):
         main(["--bootstrap", "5"])
     monkeypatch.setenv("RZJAX_DEBUG", "0")
-    assert main(["--bootstrap", "5"]) == 1
+    assert main(["--bootstrap", "5"]) == 2
 
 
 def test_missing_weights_is_one_line(tmp_path, capsys, monkeypatch):
@@ -74,20 +74,21 @@ def test_missing_weights_is_one_line(tmp_path, capsys, monkeypatch):
     def offline(*a, **k):
         raise ConnectionError("no network")
 
-    monkeypatch.setattr("rzjax.clip.convert.download", offline)
+    monkeypatch.setattr("rzjax.clip.conversion.download", offline)
     argv = ["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path), "--no-compilation-cache"]
     code, lines = run(argv, capsys)
-    assert code == 1 and len(lines) == 1, lines
+    assert code == 2 and len(lines) == 1, lines  # a flag's fix, as python -m rzjax.train's
     assert "--clip ViT-B-32" in lines[0] and "python -m rzjax.clip.convert" in lines[0]
     assert "--clip tiny-random" in lines[0] and model("ViT-B-32").source in lines[0]
 
 
-def test_compilation_cache_is_on_by_default():
+def test_compilation_cache_is_off_unless_asked():
+    """As every rzjax command line (rzjax.caches): the flag, else JAX's own variable."""
     def where(argv, env):
         return compilation_cache_dir(build_parser().parse_args(argv), env)
 
-    assert where([], {"RZJAX_CACHE_DIR": "/c"}) == "/c/jax"
+    assert where([], {"RZJAX_CACHE_DIR": "/c"}) is None
     assert where([], {"JAX_COMPILATION_CACHE_DIR": "/j", "RZJAX_CACHE_DIR": "/c"}) == "/j"
     assert where(["--compilation-cache", "/d"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) == "/d"
     assert where(["--no-compilation-cache"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) is None
-    assert where([], {}).endswith("/.cache/rzjax/jax")
+    assert where([], {}) is None

@@ -114,7 +114,7 @@ def test_full_disk_at_a_checkpoint_is_one_line_and_keeps_the_data(tmp_path, monk
     from brax.training import checkpoint as brax_ckpt
 
     from rzjax.callbacks import Checkpointer
-    from rzjax.logging_utils import RunLogger, read_csv
+    from rzjax.metrics_log import RunLogger, read_csv
 
     logger = RunLogger(str(tmp_path), "h")
     ck = Checkpointer(str(tmp_path / "checkpoints"))
@@ -147,7 +147,7 @@ FULL_DISK = textwrap.dedent("""
     from brax.training.agents.ppo import networks as ppo_networks
     from rzjax.cli import run_main
     from rzjax.callbacks import Checkpointer
-    from rzjax.logging_utils import RunLogger
+    from rzjax.metrics_log import RunLogger
 
     out = sys.argv[1]
     logger = RunLogger(out, "h")

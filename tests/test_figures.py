@@ -47,7 +47,7 @@ def test_learning_milestones_from_a_results_summary():
 
 
 def test_learning_curve_from_a_run_folder(tmp_path):
-    from rzjax.logging_utils import RunLogger
+    from rzjax.metrics_log import RunLogger
 
     logger = RunLogger(str(tmp_path), "test")
     for step, s in ((0, 0.0), (100, 0.25), (200, 0.75)):

@@ -15,6 +15,7 @@ import pytest
 
 import rzjax.clip as clip
 from rzjax import cli, errors, quiet_imports
+from rzjax.clip import conversion
 from rzjax.clip import convert as convert_mod
 from rzjax.clip import io as clip_io
 from rzjax.clip import tokenizer as tok_mod
@@ -55,21 +56,21 @@ def test_convert_rejects_non_finite_tensor(tmp_path, bad):
     path = _write(sd, tmp_path / "m.safetensors")
     kind = "1 NaN and 0 inf" if np.isnan(bad) else "0 NaN and 1 inf"
     with pytest.raises(ValueError, match=f"tensor 'visual.proj' holds {kind} values"):
-        convert_mod.convert(path, str(tmp_path / "out"))
+        conversion.convert(path, str(tmp_path / "out"))
     assert not (tmp_path / "out" / "params.safetensors").exists()
 
 
 def test_convert_tolerates_inf_in_ignored_attn_mask(tmp_path):
     sd = _openai_state_dict()
     sd["attn_mask"] = np.triu(np.full((77, 77), -np.inf, np.float32), 1)  # OpenAI's buffer
-    convert_mod.convert(_write(sd, tmp_path / "m.safetensors"), str(tmp_path / "out"))
+    conversion.convert(_write(sd, tmp_path / "m.safetensors"), str(tmp_path / "out"))
     assert clip_io.is_converted(str(tmp_path / "out"))
 
 
 def test_load_dir_rejects_nan_in_converted_file(tmp_path):
     from safetensors.numpy import load_file, save_file
 
-    out = convert_mod.convert(_write(_openai_state_dict(), tmp_path / "m.safetensors"),
+    out = conversion.convert(_write(_openai_state_dict(), tmp_path / "m.safetensors"),
                               str(tmp_path / "out"))
     flat = load_file(os.path.join(out, "params.safetensors"))
     flat["text.token_emb"][0, 0] = np.nan
@@ -82,18 +83,18 @@ def test_empty_and_corrupt_safetensors_are_named(tmp_path):
     empty = tmp_path / "empty.safetensors"
     empty.write_bytes(b"")
     with pytest.raises(ValueError, match=r"is empty \(0 bytes\)") as err:
-        convert_mod.convert(str(empty), str(tmp_path / "out"))
+        conversion.convert(str(empty), str(tmp_path / "out"))
     assert "torch" not in str(err.value)
     junk = tmp_path / "junk.safetensors"
     junk.write_bytes(b"this is not a safetensors file at all" * 4)
     with pytest.raises(ValueError, match="is corrupt or truncated") as err:
-        convert_mod.convert(str(junk), str(tmp_path / "out"))
+        conversion.convert(str(junk), str(tmp_path / "out"))
     assert "torch" not in str(err.value)
     good = _write(_openai_state_dict(), tmp_path / "good.safetensors")
     cut = tmp_path / "cut.safetensors"
     cut.write_bytes(Path(good).read_bytes()[:-100])  # an interrupted download
     with pytest.raises(ValueError, match="is corrupt or truncated"):
-        convert_mod.convert(str(cut), str(tmp_path / "out"))
+        conversion.convert(str(cut), str(tmp_path / "out"))
 
 
 def test_converted_folder_carries_its_tokenizer(tmp_path):
@@ -102,7 +103,7 @@ def test_converted_folder_carries_its_tokenizer(tmp_path):
     src = tmp_path / "src"
     src.mkdir()  # a source folder with weights only, no tokenizer files
     _write(_openai_state_dict(), src / "open_clip_model.safetensors")
-    out = convert_mod.convert(str(src), str(tmp_path / "out"))
+    out = conversion.convert(str(src), str(tmp_path / "out"))
     assert (tmp_path / "out" / tok_mod.BPE_GZ_NAME).exists()
     assert json.loads((tmp_path / "out" / "config.json").read_text())["tokenizer"] == (
         tok_mod.BPE_GZ_NAME)
@@ -117,7 +118,7 @@ def test_folder_without_tokenizer_warns_and_load_says_what_is_missing(tmp_path, 
     _no_bundled_vocab(monkeypatch)
     path = _write(_openai_state_dict(), tmp_path / "m.safetensors")
     with pytest.warns(clip_io.MissingTokenizerWarning, match="has no tokenizer files"):
-        out = convert_mod.convert(path, str(tmp_path / "out"))
+        out = conversion.convert(path, str(tmp_path / "out"))
     with pytest.raises(FileNotFoundError,
                        match=r"has no tokenizer files.*pip install --no-deps open-clip-torch"):
         clip.load_dir(out)
@@ -137,7 +138,6 @@ def test_convert_cli_errors_are_one_line(tmp_path, capsys):
     cases = [
         ((str(tmp_path / "missing"), "--out", str(tmp_path / "o")), "checkpoint not found"),
         ((str(empty), "--out", str(tmp_path / "o")), "is empty"),
-        ((str(empty), "--out", str(empty)), "is a file; pass a folder"),
     ]
     nan = _openai_state_dict()
     nan["ln_final.bias"][0] = np.nan
@@ -148,6 +148,10 @@ def test_convert_cli_errors_are_one_line(tmp_path, capsys):
         assert code == 1, argv
         assert err.startswith("error: ") and err.count("\n") == 1, err
         assert needle in err and "Traceback" not in err
+    # bad usage reads like a bad flag: PROG: error: ... (see --help), exit 2
+    code, out, err = _cli(capsys, str(empty), "--out", str(empty))
+    assert code == 2 and err == (f"python -m rzjax.clip.convert: error: --out {empty} is a "
+                                 "file; pass a folder path (see --help)\n"), err
 
 
 def test_convert_cli_warns_in_one_line_without_tokenizer(tmp_path, capsys, monkeypatch):
@@ -185,6 +189,8 @@ def test_run_main_contract(capsys, monkeypatch):
             raise KeyboardInterrupt
         if kind == "user":
             raise errors.UserError("named problem; the fix")
+        if kind == "usage":
+            raise errors.UsageError("--x 0 must be >= 1")
         return 7
 
     assert cli.run_main(main, ["ok"]) == 7
@@ -193,7 +199,9 @@ def test_run_main_contract(capsys, monkeypatch):
     assert cli.run_main(main, ["user"]) == 1
     assert capsys.readouterr().err == "error: named problem; the fix\n"
     assert cli.run_main(main, ["user"], prog="tool") == 1
-    assert capsys.readouterr().err == "tool: error: named problem; the fix\n"
+    assert capsys.readouterr().err == "error: named problem; the fix\n"
+    assert cli.run_main(main, ["usage"], prog="tool") == 2  # like argparse's own errors
+    assert capsys.readouterr().err == "tool: error: --x 0 must be >= 1 (see --help)\n"
     with pytest.raises(ValueError):  # a command line may count fewer errors as the user's
         cli.run_main(main, ["value"], errors=(errors.UserError,))
     assert cli.run_main(main, ["int"], on_interrupt=lambda: "last checkpoint: R/5") == 130

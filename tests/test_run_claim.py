@@ -19,7 +19,7 @@ META = {"task": "point_mass", "reward": "dense", "seed": 0, "ppo": {"num_timeste
 
 RACER = textwrap.dedent("""
     import json, os, sys, time
-    from rzjax import run_folder
+    from rzjax import atomic, run_folder
     from rzjax.errors import UserError
     out, go, tag = sys.argv[1:4]
     print("ready", flush=True)
@@ -31,7 +31,7 @@ RACER = textwrap.dedent("""
     except UserError as e:
         print(f"refused: {e}", flush=True)
         sys.exit(1)
-    run_folder.atomic_write_json(os.path.join(out, "metadata.json"), {"tag": tag})
+    atomic.write_json(os.path.join(out, "metadata.json"), {"tag": tag})
     time.sleep(1.0)  # a run that is a little slow: the other one must still be kept out
     print("won", flush=True)
 """)

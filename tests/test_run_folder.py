@@ -15,9 +15,9 @@ from brax.training import checkpoint as brax_ckpt
 from brax.training.acme import running_statistics, specs
 from brax.training.agents.ppo import networks as ppo_networks
 
-from rzjax import run_folder, train, train_cli
+from rzjax import atomic, run_folder, train, train_cli
 from rzjax.errors import UserError
-from rzjax.logging_utils import RunLogger, read_csv
+from rzjax.metrics_log import RunLogger, read_csv
 
 META = {"task": "point_mass", "reward": "dense", "seed": 0, "ppo": {"num_timesteps": 1000,
         "learning_rate": 3e-4}, "reward_zero": None, "task_overrides": {}, "clip": "ViT-B-32",
@@ -114,14 +114,14 @@ def test_csv_is_atomic_and_the_reader_rejects_a_damaged_row(tmp_path):
 
 def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
     p = tmp_path / "final.json"
-    run_folder.atomic_write_json(str(p), {"ok": 1})
+    atomic.write_json(str(p), {"ok": 1})
 
     class Boom:
         def __str__(self):
             raise RuntimeError("cut")
 
     with pytest.raises(RuntimeError):
-        run_folder.atomic_write_json(str(p), {"bad": Boom()})
+        atomic.write_json(str(p), {"bad": Boom()})
     assert json.loads(p.read_text()) == {"ok": 1}
     assert os.listdir(tmp_path) == ["final.json"]
 

@@ -8,7 +8,7 @@ import pytest
 
 from rzjax import clip, train_cli
 from rzjax.clip import RANDOM_FIXTURE_LABEL
-from rzjax.logging_utils import read_csv
+from rzjax.metrics_log import read_csv
 from rzjax.plots import mean_std_curve, plot_compare
 
 SMALL = [

@@ -216,5 +216,5 @@ def test_completion_cli_refuses_bad_inputs_at_once(argv, names, tmp_path, capsys
     argv = [a.replace("{file}", str(afile)) for a in argv]
     code = completion_cli.main(argv)
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 1 and len(err) == 1, err
+    assert code == 2 and len(err) == 1, err
     assert names.replace("{file}", str(afile)) in err[0], err

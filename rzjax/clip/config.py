@@ -10,6 +10,9 @@ from rzjax import validate
 RANDOM_FIXTURE = "tiny-random"  # the random-weight test fixture's model name
 RANDOM_FIXTURE_LABEL = f"{RANDOM_FIXTURE} (RANDOM WEIGHTS, test fixture, not CLIP)"
 ACTIVATIONS = ("quick_gelu", "gelu")
+# Longest sequence of the fused Pallas attention kernel: it keeps a [T_pad, T_pad] fp32 score
+# tile on chip, which beyond 256 tokens does not fit (rzjax.clip.pallas_attention).
+PALLAS_MAX_SEQ = 256
 
 # OpenAI preprocessing constants (openai/CLIP clip/clip.py `_transform`).
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)

@@ -11,6 +11,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from rzjax import caches
 from rzjax.clip.config import RANDOM_FIXTURE, CLIPConfig, model
 from rzjax.clip.io import WEIGHT_FILES, MissingTokenizerWarning, is_converted, load_converted
 from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
@@ -40,11 +41,7 @@ class WeightsUnavailableError(UserError, RuntimeError):
 
 def cache_root(cache_dir: str | None = None) -> str:
     """cache_dir, else $RZJAX_CACHE_DIR/clip, else ~/.cache/rzjax/clip (read at call time)."""
-    if cache_dir:
-        return cache_dir
-    base = os.environ.get("RZJAX_CACHE_DIR") or os.path.join(
-        os.path.expanduser("~"), ".cache", "rzjax")
-    return os.path.join(base, "clip")
+    return cache_dir or caches.cache_root("clip")
 
 
 def cache_key(name: str, repo_id: str, filename: str, revision: str | None) -> str:
@@ -80,7 +77,7 @@ def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str |
     target = os.path.join(cache_root(cache_dir), cache_key(name, repo_id, filename, revision))
     if is_converted(target):
         return load_dir(target)
-    from rzjax.clip.convert import convert, download
+    from rzjax.clip.conversion import convert, download
 
     try:
         path = download(repo_id, filename, revision)

@@ -16,11 +16,15 @@ import numpy as np
 
 from rzjax import atomic
 from rzjax.clip.config import CLIPConfig
-from rzjax.clip.tokenizer import BPE_GZ_NAME, find_bpe_gz
+from rzjax.clip.tokenizer import (
+    BPE_GZ_NAME,
+    TOKENIZER_FILES,
+    find_bpe_gz,
+    missing_tokenizer_message,
+)
 
 PARAMS_FILE = "params.safetensors"
 CONFIG_FILE = "config.json"
-TOKENIZER_FILES = ("tokenizer.json", "vocab.json", "merges.txt", BPE_GZ_NAME)
 # Weight files looked for in a source folder, in order.
 WEIGHT_FILES = ("open_clip_model.safetensors", "model.safetensors",
                 "open_clip_pytorch_model.bin", "pytorch_model.bin")
@@ -93,6 +97,14 @@ def _read_pickle(path: str) -> dict[str, np.ndarray]:
     return {k: v.float().numpy() if v.is_floating_point() else v.numpy() for k, v in sd.items()}
 
 
+class PickleRefusedError(ValueError):
+    """A PyTorch pickle that only ``allow_pickle=True`` reads (it can run code); ``path``."""
+
+    def __init__(self, path: str, message: str):
+        super().__init__(message)
+        self.path = path
+
+
 def read_state_dict(path: str, *, allow_pickle: bool = False) -> dict[str, np.ndarray]:
     """Tensors of a .safetensors file, or of a PyTorch .bin/.pt when `allow_pickle` is set."""
     if not os.path.isfile(path):
@@ -101,10 +113,9 @@ def read_state_dict(path: str, *, allow_pickle: bool = False) -> dict[str, np.nd
         return read_safetensors(path)
     if path.endswith((".bin", ".pt", ".pth")):
         if not allow_pickle:
-            raise ValueError(
-                f"{path} is a pickle (PyTorch) file, which can run code when loaded; pass "
-                "allow_pickle=True (CLI: --allow-pickle) if you trust it, or use .safetensors"
-            )
+            raise PickleRefusedError(
+                path, f"{path} is a pickle (PyTorch) file, which can run code when loaded; pass "
+                "allow_pickle=True if you trust it, or use .safetensors")
         return _read_pickle(path)
     raise ValueError(f"unsupported checkpoint type {path!r}: expected .safetensors or .bin")
 
@@ -184,14 +195,6 @@ def tokenizer_source(directory: str) -> str | None:
     if os.path.isfile(os.path.join(directory, BPE_GZ_NAME)):
         return BPE_GZ_NAME
     return None
-
-
-def missing_tokenizer_message(directory: str) -> str:
-    """What is missing from a converted folder without tokenizer files, and the two fixes."""
-    return (f"{directory} has no tokenizer files ({', '.join(TOKENIZER_FILES)}) and open_clip's "
-            f"bundled {BPE_GZ_NAME} is not installed: run `pip install --no-deps "
-            "open-clip-torch==3.3.0` (it ships the file), or copy the checkpoint's "
-            f"tokenizer.json (or vocab.json + merges.txt) into {directory}")
 
 
 def _copy(src: str, dst: str) -> None:

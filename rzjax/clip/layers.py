@@ -8,6 +8,8 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from rzjax.clip.config import PALLAS_MAX_SEQ
+
 ATTENTION_IMPLS = ("auto", "xla", "cudnn", "pallas")
 
 
@@ -60,10 +62,6 @@ def _attention_xla(q, k, v, causal: bool, dtype):
     return jnp.einsum(
         "bhqk,bkhd->bqhd", probs, v, precision=precision_for(dtype), preferred_element_type=dtype
     )
-
-
-# The fused kernel keeps a [T_pad, T_pad] score tile on chip (pallas_attention._MAX_SEQ_PAD).
-PALLAS_MAX_SEQ = 256
 
 
 def resolve_attention(impl: str, dtype, seq_len: int | None = None) -> str:

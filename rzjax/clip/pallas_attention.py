@@ -22,7 +22,7 @@ from jax import lax
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as plgpu
 
-from rzjax.clip.layers import PALLAS_MAX_SEQ
+from rzjax.clip.config import PALLAS_MAX_SEQ
 
 # Triton computes pointer offsets in int32; larger inputs would wrap around silently.
 _MAX_ELEMENTS = 2**31 - 1

@@ -24,6 +24,8 @@ SOT_ID = 49406
 EOT_ID = 49407
 SOT, EOT = "<|startoftext|>", "<|endoftext|>"
 BPE_GZ_NAME = "bpe_simple_vocab_16e6.txt.gz"
+# What a converted folder may hold to carry its tokenizer, in the order it is read.
+TOKENIZER_FILES = ("tokenizer.json", "vocab.json", "merges.txt", BPE_GZ_NAME)
 # OpenAI's pre-tokenisation regex (clip/simple_tokenizer.py); text is already lowercased.
 PRETOKENIZE_PATTERN = (
     r"""<\|startoftext\|>|<\|endoftext\|>|'s|'t|'re|'ve|'m|'ll|'d|[\p{L}]+|[\p{N}]|[^\s\p{L}\p{N}]+"""
@@ -55,6 +57,14 @@ def vocab_from_bpe_gz(path: str) -> tuple[dict[str, int], list[tuple[str, str]]]
     if len(vocab) != 49408 or vocab[SOT] != SOT_ID or vocab[EOT] != EOT_ID:
         raise ValueError(f"{path} does not give the 49408-entry CLIP vocabulary (got {len(vocab)})")
     return vocab, merges
+
+
+def missing_tokenizer_message(directory: str) -> str:
+    """What is missing from a converted folder without tokenizer files, and the two fixes."""
+    return (f"{directory} has no tokenizer files ({', '.join(TOKENIZER_FILES)}) and open_clip's "
+            f"bundled {BPE_GZ_NAME} is not installed: run `pip install --no-deps "
+            "open-clip-torch==3.3.0` (it ships the file), or copy the checkpoint's "
+            f"tokenizer.json (or vocab.json + merges.txt) into {directory}")
 
 
 def find_bpe_gz() -> str | None:
@@ -198,8 +208,6 @@ class Tokenizer:
             if os.path.exists(gz):
                 return cls.from_bpe_gz(gz, context_length)
             if find_bpe_gz() is None:
-                from rzjax.clip.io import missing_tokenizer_message
-
                 raise FileNotFoundError(missing_tokenizer_message(directory))
         return cls.from_bpe_gz(None, context_length)
 

@@ -3,8 +3,9 @@
 Layers: ``cli`` -> ``report`` (writes tables and figures) and ``benchmark`` (runs it) ->
 ``episodes`` (stored or live episodes) -> ``rollout`` (the in-graph oracle rollout).
 
-A bad flag or a missing input ends with one line on stderr naming the problem and the fix and a
-non-zero exit code; ``--debug`` (or ``RZJAX_DEBUG=1``) shows the traceback instead.
+A bad flag ends with one line on stderr naming the problem and the fix and exit code 2, a
+missing input with one line and exit code 1 (``rzjax.cli``); ``--debug`` (or ``RZJAX_DEBUG=1``)
+shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -13,25 +14,20 @@ import argparse
 import dataclasses
 import importlib
 import math
-import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from rzjax import validate
+from rzjax import caches, validate
 from rzjax.cli import OneLineParser, run_main
 from rzjax.completion.paper import TASK_ORDER
-from rzjax.errors import UserError
+from rzjax.errors import UsageError, UserError
 
 __all__ = ["UsageError", "build_parser", "compilation_cache_dir", "load_embedder", "main"]
 
 PROG = "completion_sense"
 RANDOM_FIXTURE = "tiny-random"
-
-
-class UsageError(UserError):
-    """A bad flag value or input; its message names the problem and the fix (one line)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -119,11 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="DIR",
         help="JAX persistent compilation cache: reruns skip the renderer's and CLIP's XLA "
-        "compile, most of a CPU run (default $JAX_COMPILATION_CACHE_DIR, else "
-        "$RZJAX_CACHE_DIR/jax or ~/.cache/rzjax/jax)",
+        "compile, most of a CPU run (default $JAX_COMPILATION_CACHE_DIR, else none)",
     )
     cache.add_argument(
-        "--no-compilation-cache", action="store_true", help="compile everything afresh"
+        "--no-compilation-cache", action="store_true",
+        help="compile everything afresh, even with $JAX_COMPILATION_CACHE_DIR set",
     )
     return p
 
@@ -276,34 +272,21 @@ def _available_tasks(names: Sequence[str], skip: bool, height: int, width: int):
 
 
 def compilation_cache_dir(a: argparse.Namespace, env: Mapping[str, str]) -> str | None:
-    """Where the run keeps compiled XLA programs (None: nowhere).
-
-    On by default: on a CPU the paper table's time is almost all the renderer's compile (one
-    per task scene), which a rerun then skips.
-    """
-    if a.no_compilation_cache:
-        return None
-    if a.compilation_cache:
-        return a.compilation_cache
-    if env.get("JAX_COMPILATION_CACHE_DIR"):
-        return env["JAX_COMPILATION_CACHE_DIR"]
-    root = env.get("RZJAX_CACHE_DIR") or str(Path.home() / ".cache" / "rzjax")
-    return str(Path(root) / "jax")
+    """Where the run keeps compiled XLA programs (None: nowhere), as every rzjax command line
+    decides it (``rzjax.caches``: off unless asked). On a CPU the paper table's time is almost
+    all the renderer's compile (one per task scene), which a cached rerun skips."""
+    return caches.compilation_cache_dir(a.compilation_cache, env,
+                                        enabled=not a.no_compilation_cache)
 
 
 def _run(a: argparse.Namespace) -> int:
     fields = _validate(a)  # before the heavy imports: a bad flag answers at once
     clip_name = _clip_name(a)
 
-    import jax
-
     from rzjax.completion.benchmark import BenchConfig, run_benchmark
     from rzjax.completion.report import write_figures, write_tables
 
-    cache_dir = compilation_cache_dir(a, os.environ)
-    if cache_dir:
-        jax.config.update("jax_compilation_cache_dir", cache_dir)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    caches.configure_compilation_cache(a.compilation_cache, enabled=not a.no_compilation_cache)
     captioner = _import("--captioner", a.captioner) if a.captioner else None
     text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
     t0 = time.perf_counter()
@@ -347,7 +330,7 @@ def _user_errors() -> tuple[type[BaseException], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark, write tables and figures under --out, print the markdown report."""
-    return run_main(_main, argv, prog=PROG, errors=(UsageError,))
+    return run_main(_main, argv, prog=PROG, errors=(UserError,))
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -356,4 +339,4 @@ def _main(argv: Sequence[str] | None) -> int:
         return _run(a)
     except _user_errors() as e:  # the message is the whole story: one line, no traceback
         hint = " (or pass --live-episodes)" if "regenerate" in str(e) else ""
-        raise UsageError(f"{' '.join(str(e).split())}{hint}") from e
+        raise UserError(f"{' '.join(str(e).split())}{hint}") from e

@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 FORMAT = "rzjax-completion-paper-episodes/1"  # bump when the file layout changes
-REGENERATE_COMMAND = "python -m rzjax.completion.episodes --regenerate"
+REGENERATE_COMMAND = "python -m rzjax.completion.episodes_cli --regenerate"
 
 # The physical state of a keyframe: enough for mujoco.mj_forward to rebuild everything else.
 STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time")

@@ -4,14 +4,14 @@ Live: ``collect_episodes`` rolls the task's oracle out in MJX (``rollout.make_ro
 vmapped jit per task) and renders the keyframes; minutes of XLA compile on a CPU, cached per
 task+seed under ``<out>/cache``. Stored: ``stored_episodes`` renders the paper episodes from the
 keyframe states shipped with rzjax (``episode_store``), seconds on a CPU. The stored file is
-made by ``python -m rzjax.completion.episodes --regenerate``, which rolls them out live.
+made by ``regenerate`` (``python -m rzjax.completion.episodes_cli --regenerate``), which rolls
+them out live.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -20,7 +20,6 @@ from typing import Any
 import jax
 import numpy as np
 
-from rzjax.cli import OneLineParser, run_main
 from rzjax.completion import episode_store as store
 from rzjax.completion import paper
 from rzjax.completion.rollout import END_TOL, make_rollout, render_keyframes
@@ -32,7 +31,6 @@ __all__ = [
     "TaskHandle",
     "collect_episodes",
     "default_task_loader",
-    "main",
     "paper_fingerprint",
     "regenerate",
     "stored_episodes",
@@ -366,32 +364,3 @@ def regenerate(
         store.write_store(path, entries)
         log(f"wrote {path}")
     return entries
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rzjax.completion.episodes --regenerate``: rebuild the stored paper episodes."""
-    return run_main(_main, argv)
-
-
-def _main(argv: Sequence[str] | None) -> int:
-    p = OneLineParser(prog="python -m rzjax.completion.episodes", description=__doc__)
-    mode = p.add_mutually_exclusive_group(required=True)
-    mode.add_argument("--regenerate", action="store_true", help="roll out and write the file")
-    mode.add_argument("--check", action="store_true", help="roll out and compare, write nothing")
-    p.add_argument("--out", type=Path, default=None, help="file (default: the shipped one)")
-    p.add_argument("--tasks", default=",".join(paper.TASK_ORDER), help="comma-separated tasks")
-    a = p.parse_args(argv)
-    tasks = [t.strip() for t in a.tasks.split(",") if t.strip()]
-    unknown = sorted(set(tasks) - set(paper.TASK_ORDER))
-    if unknown:
-        p.error(f"--tasks: {unknown} are not paper tasks; valid: {','.join(paper.TASK_ORDER)}")
-    entries = regenerate(a.out, tasks, write=a.regenerate, log=lambda s: print(s, flush=True))
-    if not a.check:
-        return 0
-    path = Path(a.out or store.default_store_path())
-    changed = [n for n, e in entries.items() if store.compare(path, n, e) != store.UNCHANGED]
-    return 1 if changed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

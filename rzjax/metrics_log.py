@@ -12,8 +12,8 @@ import math
 import os
 from typing import Any
 
+from rzjax import atomic
 from rzjax.errors import UserError
-from rzjax.run_folder import atomic_write
 
 
 class RunLogger:
@@ -64,7 +64,7 @@ class RunLogger:
         w = csv.DictWriter(buf, fieldnames=cols, restval="")
         w.writeheader()
         w.writerows(self.rows)
-        atomic_write(self.csv_path, buf.getvalue())
+        atomic.write_text(self.csv_path, buf.getvalue())
 
     def close(self):
         """Flush and close TensorBoard."""

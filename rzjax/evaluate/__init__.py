@@ -85,11 +85,3 @@ def evaluate_policy(loaded: Any, episodes: int, seed: int | None = None) -> dict
     run = make_evaluator(loaded.env, loaded.make_policy, episodes, length)
     stats = summarize(run(loaded.params, jax.random.PRNGKey(FINAL_EVAL_KEY_OFFSET + seed)))
     return {**stats, "eval_envs": episodes}
-
-
-if __name__ == "__main__":  # ``python -m rzjax.evaluate``: the command line on this module
-    import sys
-
-    from rzjax.evaluate_cli import main
-
-    sys.exit(main())

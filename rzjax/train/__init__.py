@@ -9,7 +9,6 @@ line ``python -m rzjax.train`` is ``rzjax.train_cli``, a script on top of this l
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -212,9 +211,3 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     for cb in callbacks:
         cb.on_end(result)
     return result
-
-
-if __name__ == "__main__":  # ``python -m rzjax.train``: the command line on top of this module
-    from rzjax.train_cli import main
-
-    sys.exit(main())
