@@ -14,7 +14,6 @@ Writes results/clip_throughput/{results.csv,results.json} and prints a table.
 from __future__ import annotations
 
 import argparse
-import csv
 import gc
 import json
 import os
@@ -359,12 +358,10 @@ def _write(args, bench, models):
         ratios=_ratios(rows), torch=torch_version, torch_device=torch_device,
         jax_device=bench.device, argv=sys.argv[1:], xla_flags=os.environ.get("XLA_FLAGS", ""),
         rows=rows)
-    with open(jpath, "w") as f:
-        json.dump(summary, f, indent=2)
-    with open(cpath, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_text(jpath, json.dumps(summary, indent=2))
+    atomic.write_rows(cpath, rows, FIELDS)
     print("\n" + HEADER)
     for r in rows:
         print(_fmt_row(r))

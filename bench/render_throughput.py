@@ -16,7 +16,6 @@ order (224 px at 1024 envs for every scene first) and the rest are listed as ski
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
 import importlib.resources
 import json
@@ -240,9 +239,13 @@ def main(argv=None):
                 frames_dir.mkdir(parents=True, exist_ok=True)
                 from PIL import Image
 
-                Image.fromarray(first[0]).save(frames_dir / f"{name}.png")
+                from rzjax import atomic
+
+                with atomic.atomic_path(frames_dir / f"{name}.png") as tmp:
+                    Image.fromarray(first[0]).save(tmp)
                 if mj_first is not None:
-                    Image.fromarray(mj_first).save(frames_dir / f"{name}_mujoco.png")
+                    with atomic.atomic_path(frames_dir / f"{name}_mujoco.png") as tmp:
+                        Image.fromarray(mj_first).save(tmp)
             print(_fmt(rows[-1]), flush=True)
     if args.compile_only:
         return
@@ -251,10 +254,9 @@ def main(argv=None):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(out / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_rows(out / "results.csv", rows, keys)
     meta = dict(device=device, options=str(options), notes=notes, mujoco_frames=mj_frames,
                 wall_s=round(time.perf_counter() - t_start, 1), quick=quick,
                 peak_device_mb="process peak so far (cumulative, jax memory_stats)",
@@ -264,7 +266,7 @@ def main(argv=None):
                           "warmed by --compile-only runs",
                 compilation_cache=os.environ.get("JAX_COMPILATION_CACHE_DIR"),
                 )  # fmt: skip
-    (out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    atomic.write_text(out / "results.json", json.dumps({"meta": meta, "rows": rows}, indent=1))
     print("\n" + _table(rows))
     for n in notes:
         print("note:", n)

@@ -16,7 +16,6 @@ Writes results/scaling/{scaling.csv,scaling.json} and prints a table.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -122,12 +121,10 @@ def main() -> int:
 
 def _write(out: str, rows: list[dict]):
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "scaling.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out, "scaling.json"), "w") as f:
-        json.dump(rows, f, indent=2)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_rows(os.path.join(out, "scaling.csv"), rows, FIELDS)
+    atomic.write_text(os.path.join(out, "scaling.json"), json.dumps(rows, indent=2))
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ Writes results/train_throughput/{throughput.csv,throughput.json} and prints a ta
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import platform
@@ -118,12 +117,11 @@ def throughput(args) -> list[dict]:
 
 def _write(out: str, name: str, rows: list[dict]):
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, f"{name}.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out, f"{name}.json"), "w") as f:
-        json.dump({"rows": rows, "host": platform.node()}, f, indent=2)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_rows(os.path.join(out, f"{name}.csv"), rows, FIELDS)
+    atomic.write_text(os.path.join(out, f"{name}.json"),
+                      json.dumps({"rows": rows, "host": platform.node()}, indent=2))
 
 
 def main() -> int:

@@ -15,10 +15,10 @@ import io
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
-__all__ = ["atomic_path", "csv_writer", "write_bytes", "write_json", "write_text"]
+__all__ = ["atomic_path", "csv_writer", "write_bytes", "write_json", "write_rows", "write_text"]
 
 
 def _umask_mode() -> int:
@@ -71,6 +71,17 @@ def csv_writer(path: str | os.PathLike) -> Iterator[Any]:
     in the block writes nothing)."""
     buf = io.StringIO()
     yield csv.writer(buf)
+    write_text(path, buf.getvalue())
+
+
+def write_rows(path: str | os.PathLike, rows: Iterable[Mapping[str, Any]],
+               fieldnames: Sequence[str], *, restval: Any = "") -> None:
+    """Write dict ``rows`` as a CSV with a header of ``fieldnames`` (a missing key: ``restval``;
+    an unknown one: ValueError, as ``csv.DictWriter``) to ``path`` atomically."""
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(fieldnames), restval=restval)
+    w.writeheader()
+    w.writerows(rows)
     write_text(path, buf.getvalue())
 
 

@@ -101,7 +101,7 @@ def _run(argv) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Evaluate a run folder's checkpoint; the exit code (2: bad flags, 1: a user error)."""
-    return run_main(_run, argv)
+    return run_main(_run, argv, prog=PROG)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import inspect
 from typing import Any, NamedTuple
 
 from rzjax.ppo_config import PPOConfig
+from rzjax.validate import check_known, field_names
 
 __all__ = ["check_overrides", "make", "names", "ppo_config", "task_targets", "toy_class",
            "toy_defaults"]
@@ -147,27 +148,17 @@ def check_overrides(name: str, overrides: dict[str, Any]) -> None:
         from rzjax.tasks import registry as task_registry
 
         cls = task_registry.task_class(name)
-        valid = {f.name for f in dataclasses.fields(cls.config_class)}
-        unknown = sorted(set(overrides) - valid)
-        if unknown:
-            raise ValueError(f"unknown override(s) {unknown} for task {name!r}; valid: "
-                             f"{', '.join(sorted(valid))}")
+        check_known(overrides, field_names(cls.config_class), "override(s)", f" for task {name!r}")
         dataclasses.replace(cls.config_class(), **overrides)  # checks every field's value
         return
     module, cls_name = entry.target.split(":")
     params = inspect.signature(getattr(importlib.import_module(module), cls_name)).parameters
-    unknown = sorted(set(overrides) - set(params))
-    if unknown:
-        raise ValueError(f"unknown override(s) {unknown} for {name!r}; valid: "
-                         f"{', '.join(sorted(params))}")
+    check_known(overrides, params, "override(s)", f" for {name!r}")
 
 
 def ppo_config(name: str, **overrides: Any) -> PPOConfig:
     """The tuned PPO config of ``name`` with keyword overrides (unknown name/field: ValueError)."""
     if name not in _ENVS:
         raise ValueError(f"no PPO config for task {name!r}; valid: {', '.join(names())}")
-    valid = {f.name for f in dataclasses.fields(PPOConfig)}
-    unknown = sorted(set(overrides) - valid)
-    if unknown:
-        raise ValueError(f"unknown PPO field(s) {unknown}; valid: {', '.join(sorted(valid))}")
+    check_known(overrides, field_names(PPOConfig), "PPO field(s)")
     return dataclasses.replace(_ENVS[name].ppo, **overrides)

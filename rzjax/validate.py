@@ -35,8 +35,9 @@ import numpy as np
 from rzjax.errors import UserError
 
 __all__ = ["ANY", "ORDERED", "SENTENCE", "ConfigError", "ConfigTypeError", "Rule", "above",
-           "at_least", "between", "check_fields", "check_rules_cover", "describe_type", "each",
-           "fail", "is_sentence", "one_of", "ordered_pair", "writable_folder"]
+           "at_least", "between", "check_fields", "check_known", "check_rules_cover",
+           "describe_type", "each", "fail", "field_names", "is_sentence", "one_of",
+           "ordered_pair", "writable_folder"]
 
 
 class ConfigError(UserError, ValueError):
@@ -257,6 +258,20 @@ def _allowed(tp, rules: tuple[Rule, ...]) -> str:
     for t in texts:
         text += t if t.startswith(",") else " " + t
     return "must be " + text
+
+
+def check_known(names: Iterable[str], valid: Iterable[str], what: str, where: str = "") -> None:
+    """Raise ValueError ``unknown <what> [...]<where>; valid: a, b`` for `names` not in `valid`
+    (every keyword-override and config-key check in rzjax)."""
+    valid = set(valid)
+    unknown = sorted(set(names) - valid)
+    if unknown:
+        raise ValueError(f"unknown {what} {unknown}{where}; valid: {', '.join(sorted(valid))}")
+
+
+def field_names(cls: type) -> set[str]:
+    """The field names of dataclass `cls`."""
+    return {f.name for f in dataclasses.fields(cls)}
 
 
 def check_rules_cover(cls: type, rules: Mapping[str, Any],

@@ -7,6 +7,7 @@ import importlib
 from typing import Any
 
 from rzjax.registry import task_targets
+from rzjax.validate import check_known, field_names
 
 # name -> "module:Class", from the one table of env names (rzjax/registry.py); modules are
 # imported lazily so importing the registry is cheap.
@@ -42,10 +43,5 @@ def make(name: str, **overrides: Any):
     brax_compat.install()
     cls = task_class(name)
     base = cls.config_class()
-    valid = {f.name for f in dataclasses.fields(base)}
-    unknown = sorted(set(overrides) - valid)
-    if unknown:
-        raise ValueError(
-            f"unknown override(s) {unknown} for task {name!r}; valid: {', '.join(sorted(valid))}"
-        )
+    check_known(overrides, field_names(cls.config_class), "override(s)", f" for task {name!r}")
     return cls(dataclasses.replace(base, **overrides))

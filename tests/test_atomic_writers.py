@@ -232,7 +232,7 @@ def test_no_source_writes_a_file_around_the_atomic_writer():
         assert RAW.search(raw), raw  # the scan sees the writes it is there to catch
     assert SAVERS.search("fig.savefig(path)") and not RAW.search("atomic.write_text(p, t)")
     offenders = []
-    for root in ("rzjax", "tasks"):
+    for root in ("rzjax", "tasks", "bench"):
         for path in sorted((REPO / root).rglob("*.py")):
             rel = path.relative_to(REPO).as_posix()
             if rel == "rzjax/atomic.py":
@@ -244,3 +244,13 @@ def test_no_source_writes_a_file_around_the_atomic_writer():
                 if RAW.search(code) or (SAVERS.search(code) and "tmp" not in code):
                     offenders.append(f"{rel}:{n}: {line.strip()}")
     assert offenders == [], "\n".join(offenders)
+
+
+def test_csv_rows_are_written_whole_or_not_at_all(tmp_path):
+    path = tmp_path / "rows.csv"
+    atomic.write_rows(path, [{"a": 1}, {"a": 2, "b": 3}], ["a", "b"])
+    whole = "a,b\r\n1,\r\n2,3\r\n"  # csv.DictWriter's own lines; a missing key left empty
+    assert path.read_text(newline="") == whole
+    with pytest.raises(ValueError):  # a key outside the header: nothing written
+        atomic.write_rows(path, [{"a": 1, "c": 2}], ["a", "b"])
+    assert path.read_text(newline="") == whole and os.listdir(tmp_path) == ["rows.csv"]

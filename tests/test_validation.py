@@ -137,6 +137,22 @@ def test_task_overrides_are_checked_when_the_experiment_is_built():
             ExperimentConfig(task=task, task_overrides=(("bogus", 1),))
 
 
+def test_unknown_keys_are_refused_one_way_everywhere():
+    """One check (validate.check_known) for task overrides, PPO fields and CLIP config keys."""
+    from rzjax import registry
+
+    expect = r"unknown {} \['bogus'\]{}; valid: [a-z_]+, "
+    with pytest.raises(ValueError, match=expect.format(r"override\(s\)", " for task 'push_cube'")):
+        task_registry.make("push_cube", bogus=1)
+    with pytest.raises(ValueError, match=expect.format(r"override\(s\)", " for task 'push_cube'")):
+        registry.check_overrides("push_cube", {"bogus": 1})
+    with pytest.raises(ValueError, match=expect.format(r"PPO field\(s\)", "")):
+        registry.ppo_config("push_cube", bogus=1)
+    with pytest.raises(ValueError, match=expect.format("CLIPConfig keys", "")):
+        CLIPConfig.from_dict({**clip.get_config("tiny").to_dict(), "bogus": 1})
+    validate.check_known(["a"], {"a", "b"}, "thing")  # known: nothing raised
+
+
 def test_values_are_normalised_as_they_pass():
     rz = RewardZeroConfig(beta=1, baseline_prompts=["a robot arm"], interval=np.int64(3))
     assert rz.beta == 1.0 and isinstance(rz.beta, float)

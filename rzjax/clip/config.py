@@ -71,10 +71,7 @@ class CLIPConfig:
     @classmethod
     def from_dict(cls, d: dict) -> CLIPConfig:
         """Inverse of `to_dict`; unknown keys raise a ValueError naming them."""
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - fields)
-        if unknown:
-            raise ValueError(f"unknown CLIPConfig keys {unknown}; valid keys: {sorted(fields)}")
+        validate.check_known(d, validate.field_names(cls), "CLIPConfig keys")
         return cls(**d)
 
 
