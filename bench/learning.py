@@ -90,7 +90,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
                         task_overrides=task_over, final_eval_envs=args.final_eval_envs,
                         train_metrics=False, **ppo_over)
     record = {"task": task, "variant": name, "reward": reward, "seed": seed,
-              "reward_model": None, "task_overrides": task_over,
+              "reward_model": None, "random_weights": False, "task_overrides": task_over,
               "reward_overrides": reward_over,
               "ppo": dataclasses.asdict(config.ppo), "rows": [], "final": None,
               "complete": False, "card": jax.devices()[0].device_kind,
@@ -108,6 +108,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
     class Writer(Callback):
         def on_start(self, run):
             record["reward_model"] = run.reward_model
+            record["random_weights"] = run.random_weights
 
         def on_eval(self, row):
             record["rows"].append(dict(row))
@@ -117,7 +118,7 @@ def run_one(task: str, variant: tuple[str, dict, dict], reward: str, seed: int,
     if args.random_clip_weights and reward != "dense" and rz.potential != "oracle":
         from ppo_sps import random_weight_clip
 
-        clip_model = random_weight_clip(args.clip)  # labelled RANDOM by clip.describe
+        clip_model = random_weight_clip(args.clip)  # RunInfo.random_weights says so
     result = train(config, [Writer()], clip_model=clip_model)
     record["final"], record["complete"] = result.final_eval, True
     save()
@@ -140,6 +141,8 @@ def summarize_group(runs: list[dict]) -> dict:
            ("success_once", "success_at_end", "return")}
     row = {"task": r0["task"], "variant": r0["variant"], "reward": r0["reward"],
            "reward_model": r0["reward_model"], "seeds": len(runs),
+           # records written before the field existed scored with real weights or none
+           "random_weights": any(r.get("random_weights", False) for r in runs),
            "steps": int(max(r["rows"][-1]["step"] for r in runs)),
            "success_once": fin["success_once"].mean(),
            "success_once_std": fin["success_once"].std(),
@@ -188,7 +191,7 @@ def markdown(rows: list[dict]) -> str:
         if not r["complete"]:
             timing += " (cut short: last evaluation)"
         reward = r["reward"]
-        if "RANDOM" in str(r.get("reward_model")):
+        if r.get("random_weights"):
             reward += " (RANDOM-weight CLIP: wall time only, success means nothing)"
         lines.append(
             f"| {r['task']} | {r['variant']} | {reward} | {r['seeds']} | "

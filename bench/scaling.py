@@ -57,7 +57,7 @@ def main() -> int:
 
     from rzjax.experiment import ExperimentConfig
     from rzjax.registry import ppo_config
-    from rzjax.reward import RewardZeroConfig
+    from rzjax.reward import RewardZeroConfig, describe
     from rzjax.train import make_env
 
     if args.quick:
@@ -92,7 +92,7 @@ def main() -> int:
             row = {"reward": reward, "devices": n, "num_envs": num_envs,
                    "envs_per_device": args.envs_per_device,
                    "interval": args.interval if reward != "dense" else "",
-                   "reward_model": label if reward != "dense" else "none",
+                   "reward_model": label if reward != "dense" else describe(None),
                    "device": f"{n}x {kind}", "note": ""}
             try:
                 config = ExperimentConfig(task=args.task, ppo=ppo, reward=rz, max_devices=n)

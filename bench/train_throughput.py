@@ -64,7 +64,7 @@ def throughput(args) -> list[dict]:
 
     from rzjax.experiment import ExperimentConfig
     from rzjax.registry import ppo_config
-    from rzjax.reward import RewardZeroConfig
+    from rzjax.reward import RewardZeroConfig, describe
     from rzjax.train import make_env
 
     env = make_env(args.task)
@@ -92,7 +92,7 @@ def throughput(args) -> list[dict]:
         row = {"row": name, "reward": mode, "interval": interval or "",
                "reward_model": (f"{label}, attention {args.clip_attention}"
                                 f"{', no shadows' if args.no_shadows else ''}"
-                                if mode != "dense" else "none"),
+                                if mode != "dense" else describe(None)),
                "resolution": args.resolution if mode != "dense" else "",
                "num_envs": ppo.num_envs, "device": _device(), "note": ""}
         try:

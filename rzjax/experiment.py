@@ -156,6 +156,9 @@ class RunInfo:
     # The env step training ends at: Brax trains whole epochs, so num_timesteps rounded up
     # (``PPOConfig.trained_steps``); None: not known (a RunInfo built by hand).
     end_step: int | None = None
+    # The reward scores frames with random CLIP weights (a test fixture, ``rzjax.clip.
+    # has_random_weights``): its success means nothing. A fact, never read back from the label.
+    random_weights: bool = False
 
     @property
     def tag(self) -> str:

@@ -36,8 +36,8 @@ class _Entry(NamedTuple):
 
 _ENVS: dict[str, _Entry] = {
     # baselines.sh: 4096 envs, num_steps 4, 8 epochs, 32 mb (50M); README example: 2M steps.
-    # Fresh initial states every epoch (ManiSkill resamples every episode): measured on one
-    # H200, seed 0, 2M steps, success_once 0.955 with vs 0.842 without.
+    # Fresh initial states every epoch, as ManiSkill resamples every episode (what it gains:
+    # docs/training.md, "PPO hyperparameters").
     "push_cube": _Entry(
         "rzjax.tasks.push_cube:PushCube",
         PPOConfig(num_timesteps=2_000_000, num_envs=4096, unroll_length=4, num_resets_per_eval=1),

@@ -172,14 +172,14 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     modes_run = sorted({c.reward_mode for c in configs}, key=REWARD_MODES.index)
     seeds = sorted({c.seed for c in configs})
     print(f"rzjax.train task={first.task} reward={'/'.join(modes_run)} "
-          f"reward_model={'/'.join(sorted(labels)) or 'none'} seeds={seeds} "
+          f"reward_model={'/'.join(sorted(labels)) or describe(None)} seeds={seeds} "
           f"devices={jax.device_count()}")
     for line in settings_lines(configs[-1]):
         print(line)
     ppo = first.ppo
     if jax.default_backend() == "cpu" and first.task != "point_mass" and ppo.num_envs > CPU_ENVS:
-        print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX runs ~1,400 "
-              f"env-steps/s on 2 cores whatever the env count; use a GPU, or try --num-envs 8 "
+        print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX on a CPU "
+              f"gets no faster per env step with more envs; use a GPU, or try --num-envs 8 "
               f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
     env = tr.make_env(first)
     starts = []
@@ -248,10 +248,11 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
 
 def _compare(out: str, task: str, modes_run, labels, results) -> None:
     from rzjax import atomic, plots
+    from rzjax.reward.config import describe
 
     seeds = len(results[modes_run[0]])
     title = (f"{task}: {' vs '.join(modes_run)} ({seeds} seeds; "
-             f"{'/'.join(sorted(labels)) or 'dense'})")
+             f"{'/'.join(sorted(labels)) or describe(None)})")
     path = plots.plot_compare({m: [r.metrics for r in rs] for m, rs in results.items()},
                               os.path.join(out, "compare.png"), title)
     summary = {m: [r.final_eval for r in rs] for m, rs in results.items()}

@@ -1,11 +1,11 @@
-"""XLA:CPU compiler settings that make MJX physics ~250x faster on a CPU.
+"""XLA:CPU compiler settings that make MJX physics a few hundred times faster on a CPU.
 
 With XLA's CPU fusion emitters (jaxlib's default), a handful of the fusions XLA builds for
-MJX's kinematics (the quaternion chain down the Panda's body tree) take ~0.1 s each, so one
-batched push_cube step of 8 envs costs ~2 s on two cores. XLA's older elemental emitters
-(``--xla_cpu_use_fusion_emitters=false``) run the same step in 3-8 ms, compile it faster, and
-agree with the default to float32 rounding (bench/cpu_physics.py, docs/training.md,
-"Training without a GPU"). Only XLA:CPU reads ``xla_cpu_*`` flags: GPU programs are unchanged.
+MJX's kinematics (the quaternion chain down the Panda's body tree) are slow to run. XLA's older
+elemental emitters (``--xla_cpu_use_fusion_emitters=false``) run the same step a few hundred
+times faster, compile it no slower, and agree with the default to float32 rounding
+(measured: bench/cpu_physics.py, docs/benchmarks.md, "Physics (CPU)"). Only XLA:CPU reads
+``xla_cpu_*`` flags: GPU programs are unchanged.
 
 XLA reads ``XLA_FLAGS`` once, when JAX starts its backends, so ``configure()`` must run before
 JAX's first computation (every rzjax command line calls it first thing); later it warns and

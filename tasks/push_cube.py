@@ -26,7 +26,7 @@ rows per contact). Explicit contact pairs only (pads-cube, hand-cube, cube-table
 with PhysX's averaged friction (pads-cube 1.15, cube-table 0.3); the arm links never collide;
 the table collides as the plane z = 0. A cheaper setting is ``sim_dt=1/60,
 solver_iterations=6`` (3 substeps): the larger step needs the 6 iterations, at 4 it launches the
-cube off the pads in some pushes (README, "Physics").
+cube off the pads in some pushes (docs/benchmarks.md, "Physics (GPU)" and "Physics (CPU)").
 """
 
 from __future__ import annotations

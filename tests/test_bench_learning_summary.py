@@ -105,8 +105,15 @@ def test_variant_overrides_reach_task_ppo_and_reward(learning):
 
 
 def test_random_weight_clip_rows_are_labelled(learning, tmp_path):
+    """From the record's typed random_weights (RunInfo's), not from a search of the label."""
     run = _run("dense+zero", 0, [0.0, 0.9], 1.0)
     run["reward_model"] = "ViT-B-32 architecture, RANDOM WEIGHTS (test fixture, not CLIP)"
-    _write(str(tmp_path), [run])
-    learning.summarize(str(tmp_path))
-    assert "success means nothing" in (tmp_path / "table.md").read_text()
+    run["random_weights"] = True
+    _write(str(tmp_path / "a"), [run])
+    rows = learning.summarize(str(tmp_path / "a"))
+    assert rows[0]["random_weights"] is True
+    assert "success means nothing" in (tmp_path / "a" / "table.md").read_text()
+    run["random_weights"] = False  # the label alone marks nothing
+    _write(str(tmp_path / "b"), [run])
+    assert learning.summarize(str(tmp_path / "b"))[0]["random_weights"] is False
+    assert "success means nothing" not in (tmp_path / "b" / "table.md").read_text()

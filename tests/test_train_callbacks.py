@@ -98,6 +98,7 @@ def test_run_info_then_every_row_before_its_parameters(evaluate):
     assert run.config is config and run.start_step == 0 and run.restore is None
     assert run.reward_model == "none (dense reward)" and run.episode_length == 50
     assert run.tag == "point_mass dense seed=1 reward_model=none (dense reward)"
+    assert run.random_weights is False
     assert rec.calls[-1] == ("end", result)
     body = rec.calls[1:-1]
     evals = [s for k, s in body if k == "eval"]
@@ -108,3 +109,31 @@ def test_run_info_then_every_row_before_its_parameters(evaluate):
     for step in params:  # a checkpoint only after the row of its step
         assert body.index(("eval", step)) < body.index(("params", step))
     assert ("eval/success_once" in result.metrics[-1]) is evaluate
+
+
+class _StartedError(Exception):
+    pass
+
+
+@pytest.mark.parametrize("clip_name, random", [("tiny-random", True), (None, False)])
+def test_run_info_says_whether_the_reward_scores_with_random_weights(clip_name, random):
+    """A typed fact in RunInfo (rzjax.clip.has_random_weights), not a search of the label."""
+    from rzjax import clip
+    from rzjax.reward.config import RewardZeroConfig
+
+    potential = "clip_direct" if clip_name else "oracle"
+    config = experiment("point_mass", "dense+zero", seed=0, num_timesteps=600,
+                        reward_config=RewardZeroConfig(potential=potential, resolution=32),
+                        **TINY)
+    seen = []
+
+    class StopAtStart(Callback):
+        def on_start(self, run):
+            seen.append(run)
+            raise _StartedError  # before Brax compiles anything
+
+    model = clip.load(clip_name) if clip_name else None
+    with pytest.raises(_StartedError):
+        train(config, [StopAtStart()], clip_model=model)
+    assert seen[0].random_weights is random
+    assert clip.has_random_weights(model) is random and not clip.has_random_weights(object())

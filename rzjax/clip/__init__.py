@@ -9,6 +9,7 @@ from rzjax.clip.config import (
     config_names,
     describe,
     get_config,
+    has_random_weights,
     image_flops,
     model_names,
     text_flops,
@@ -34,8 +35,8 @@ from rzjax.clip.tokenizer import Tokenizer
 
 __all__ = [
     "RANDOM_FIXTURE", "RANDOM_FIXTURE_LABEL", "CLIPConfig", "CheckpointError", "LoadedCLIP",
-    "Tokenizer",
-    "WeightsUnavailableError", "cache_root", "checks", "config_names", "describe", "embed_frames",
-    "encode_image", "encode_text", "get_config", "image_flops", "init_params", "load", "load_dir",
-    "logits", "model_names", "num_params", "preprocess", "text_flops", "tiny_random",
+    "Tokenizer", "WeightsUnavailableError", "cache_root", "checks", "config_names", "describe",
+    "embed_frames", "encode_image", "encode_text", "get_config", "has_random_weights",
+    "image_flops", "init_params", "load", "load_dir", "logits", "model_names", "num_params",
+    "preprocess", "text_flops", "tiny_random",
 ]

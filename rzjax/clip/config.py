@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from rzjax import validate
 
@@ -141,6 +141,14 @@ def describe(config: CLIPConfig) -> str:
     if config.random_fixture:  # a full-size architecture with random weights (benchmarks)
         return f"{config.name} architecture, RANDOM WEIGHTS (test fixture, not CLIP)"
     return f"CLIP {config.name} ({config.activation})"
+
+
+def has_random_weights(model: Any) -> bool:
+    """Whether `model` (a ``LoadedCLIP``, a ``ClipEmbedder``: anything whose ``config`` is a
+    ``CLIPConfig``) holds random weights, a test fixture whose scores mean nothing; False for
+    None and for other image/text models."""
+    config = getattr(model, "config", None)
+    return isinstance(config, CLIPConfig) and config.random_fixture
 
 
 def image_flops(config: CLIPConfig) -> float:

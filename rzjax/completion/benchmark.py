@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from rzjax import validate
+from rzjax.clip.config import has_random_weights
 from rzjax.completion import paper
 from rzjax.completion.episodes import (
     Episode,
@@ -141,6 +142,7 @@ class BenchResult:
     timings: dict[str, float]
     captioner_name: str | None = None
     missing_tasks: dict[str, str] = dataclasses.field(default_factory=dict)
+    random_weights: bool = False  # the embedder's CLIP weights are random (clip_label says so)
 
 
 def run_benchmark(
@@ -281,6 +283,7 @@ def run_benchmark(
     return BenchResult(
         config=config,
         clip_label=clip_label,
+        random_weights=has_random_weights(embedder),
         device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
         methods=methods,
         tasks=tasks,

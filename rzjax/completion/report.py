@@ -145,7 +145,7 @@ def markdown_report(res: BenchResult) -> str:
     """The whole report as markdown."""
     c = res.config
     ref = ref_key(res)
-    fake = "RANDOM WEIGHTS" in res.clip_label
+    fake = res.random_weights
     L = ["# Completion-sense mini benchmark (Reward-Zero §4.1) — rzjax", ""]
     L.append(
         f"- Image/text model: **{res.clip_label}**"

@@ -156,6 +156,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
 
     with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
         from brax.training.agents.ppo import train as ppo_train
+    from rzjax.clip.config import has_random_weights
     from rzjax.evaluate import FINAL_EVAL_KEY_OFFSET, make_evaluator, summarize
     from rzjax.reward.config import describe
 
@@ -169,7 +170,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     ppo.validate(devices * jax.process_count())
     episode_length = int(getattr(env, "episode_length", 50))
     reward_kwargs = {}
-    label = describe(None)
+    label, random_weights = describe(None), False
     if config.reward is not None:
         from rzjax.reward import RewardZero
 
@@ -179,14 +180,15 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
             clip_model = rzclip.load(config.clip)
         rz = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
                                config=config.reward)
-        label = rz.model_name
+        label, random_weights = rz.model_name, has_random_weights(rz.embedder)
         # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
         reward_kwargs = rz.ppo_kwargs(env)
     restore_path, offset = restore
     remaining = max(ppo.num_timesteps - offset, 0)
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
-                  start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset))
+                  start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset),
+                  random_weights=random_weights)
     for cb in callbacks:
         cb.on_start(run)
 
