@@ -64,8 +64,8 @@ class DownloadFailedError(OSError):
         super().__init__(f"downloading {filename} from huggingface.co/{repo_id} (revision "
                          f"{revision}) failed: {reason}; check the repo, filename=, revision= "
                          "and the network")
-        self.repo_id, self.filename, self.revision, self.reason = (repo_id, filename, revision,
-                                                                   reason)
+        # ``file``, not ``filename``: OSError prints a set ``filename`` instead of the message
+        self.repo_id, self.file, self.revision, self.reason = repo_id, filename, revision, reason
 
 
 def hub_offline() -> bool:

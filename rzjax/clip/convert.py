@@ -59,7 +59,7 @@ def _main(argv) -> int:
                              "loaded; pass --allow-pickle if you trust it, or use .safetensors"
                              ) from e
         except DownloadFailedError as e:
-            raise UserError(f"downloading {e.filename} from huggingface.co/{e.repo_id} "
+            raise UserError(f"downloading {e.file} from huggingface.co/{e.repo_id} "
                             f"(revision {e.revision}) failed: {e.reason}; check the repo, "
                             "--filename, --revision and the network") from e
     for w in caught:  # one line each, not Python's two-line "file:line: Warning" format
