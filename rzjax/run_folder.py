@@ -256,7 +256,7 @@ def save_checkpoint(ckpt_dir: str, step: int, params: Any, config: Any) -> str:
     """Write Brax's checkpoint of ``step`` to ``ckpt_dir/<step:012d>`` whole or not at all.
 
     Brax writes it into a hidden staging folder (orbax's noise contained, ``rzjax.noise``),
-    beside the network config Brax's PPO ``load_policy`` reads (``rzjax.policy``);
+    beside the network config Brax's PPO ``load_policy`` reads (``write_ppo_network_config``);
     the finished folder is then renamed into place, replacing an older one of that step or a
     link planted under its name (never followed). A failure (a full disk) removes the staging
     folder and raises ``CheckpointWriteError``; the checkpoints already there stay as they were.

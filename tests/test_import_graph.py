@@ -3,6 +3,10 @@ library draws no command line in (the CLIs are scripts on top of it)."""
 
 import ast
 import pathlib
+import runpy
+import sys
+
+import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = (("rzjax", "rzjax"), ("tasks", "rzjax.tasks"))  # folder -> package (pyproject.toml)
@@ -126,3 +130,14 @@ def test_the_library_draws_in_no_command_line():
     mods = _modules()
     parsers = {name for name, path in mods.items() if "import argparse" in path.read_text()}
     assert parsers <= CLI_MODULES | {"rzjax.cli"}, parsers - CLI_MODULES
+
+
+@pytest.mark.parametrize("command", ["rzjax.train", "rzjax.evaluate", "rzjax.clip.convert",
+                                     "rzjax.completion.episodes_cli"])
+def test_each_command_still_runs_as_python_m(command, monkeypatch, capsys):
+    """``python -m <command> --help``, in this process (runpy runs a package's __main__)."""
+    monkeypatch.setattr(sys, "argv", [command, "--help"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_module(command, run_name="__main__", alter_sys=False)
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: python -m {command} ")
