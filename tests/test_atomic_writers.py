@@ -249,8 +249,8 @@ def test_no_source_writes_a_file_around_the_atomic_writer():
 def test_csv_rows_are_written_whole_or_not_at_all(tmp_path):
     path = tmp_path / "rows.csv"
     atomic.write_rows(path, [{"a": 1}, {"a": 2, "b": 3}], ["a", "b"])
-    whole = "a,b\r\n1,\r\n2,3\r\n"  # csv.DictWriter's own lines; a missing key left empty
-    assert path.read_text(newline="") == whole
+    whole = b"a,b\r\n1,\r\n2,3\r\n"  # csv.DictWriter's own lines; a missing key left empty
+    assert path.read_bytes() == whole
     with pytest.raises(ValueError):  # a key outside the header: nothing written
         atomic.write_rows(path, [{"a": 1, "c": 2}], ["a", "b"])
-    assert path.read_text(newline="") == whole and os.listdir(tmp_path) == ["rows.csv"]
+    assert path.read_bytes() == whole and os.listdir(tmp_path) == ["rows.csv"]
