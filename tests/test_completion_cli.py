@@ -75,7 +75,8 @@ def test_missing_weights_is_one_line(tmp_path, capsys, monkeypatch):
         raise ConnectionError("no network")
 
     monkeypatch.setattr("rzjax.clip.conversion.download", offline)
-    argv = ["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path), "--no-compilation-cache"]
+    # no --no-compilation-cache: it would switch JAX's cache off for the rest of this process
+    argv = ["--clip", "ViT-B-32", "--clip-cache-dir", str(tmp_path)]
     code, lines = run(argv, capsys)
     assert code == 2 and len(lines) == 1, lines  # a flag's fix, as python -m rzjax.train's
     assert "--clip ViT-B-32" in lines[0] and "python -m rzjax.clip.convert" in lines[0]
