@@ -157,6 +157,9 @@ class RunInfo:
     # (``PPOConfig.trained_steps``); None: not known (a RunInfo built by hand).
     end_step: int | None = None
     reward_config: Any = None  # the RewardZeroConfig as built (a relative tau's span filled in)
+    # The reward scores frames with random CLIP weights (a test fixture, ``rzjax.clip.
+    # has_random_weights``): its success means nothing. A fact, never read back from the label.
+    random_weights: bool = False
 
     @property
     def tag(self) -> str:

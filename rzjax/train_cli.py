@@ -19,6 +19,7 @@ import textwrap
 from typing import Any
 
 from rzjax import validate
+from rzjax.caches import configure_compilation_cache
 from rzjax.cli import one_line, run_main
 from rzjax.errors import UserError
 from rzjax.experiment import REWARD_MODES, ExperimentConfig
@@ -93,7 +94,7 @@ def settings_lines(config: ExperimentConfig) -> list[str]:
 
 def weights_message(e) -> str:
     """A ``WeightsUnavailableError`` in three lines that name this command's flags only."""
-    from rzjax.clip.convert import hub_offline
+    from rzjax.clip.conversion import hub_offline
 
     skip = "" if hub_offline() else "; HF_HUB_OFFLINE=1 skips the hub"
     return (f"error: CLIP {e.model} weights are not in the cache and cannot be downloaded "
@@ -136,9 +137,7 @@ def _run(argv, progress) -> int:
 
         if args.distributed:
             jax.distributed.initialize()
-        if args.compilation_cache:
-            jax.config.update("jax_compilation_cache_dir", args.compilation_cache)
-            jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        configure_compilation_cache(args.compilation_cache)
         for c in configs:
             c.ppo.validate(jax.device_count())
     except (ValueError, UserError) as e:
@@ -173,14 +172,14 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     modes_run = sorted({c.reward_mode for c in configs}, key=REWARD_MODES.index)
     seeds = sorted({c.seed for c in configs})
     print(f"rzjax.train task={first.task} reward={'/'.join(modes_run)} "
-          f"reward_model={'/'.join(sorted(labels)) or 'none'} seeds={seeds} "
+          f"reward_model={'/'.join(sorted(labels)) or describe(None)} seeds={seeds} "
           f"devices={jax.device_count()}")
     for line in settings_lines(configs[-1]):
         print(line)
     ppo = first.ppo
     if jax.default_backend() == "cpu" and first.task != "point_mass" and ppo.num_envs > CPU_ENVS:
-        print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX runs ~1,400 "
-              f"env-steps/s on 2 cores whatever the env count; use a GPU, or try --num-envs 8 "
+        print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX on a CPU "
+              f"gets no faster per env step with more envs; use a GPU, or try --num-envs 8 "
               f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
     env = tr.make_env(first)
     starts = []
@@ -248,15 +247,16 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
 
 
 def _compare(out: str, task: str, modes_run, labels, results) -> None:
-    from rzjax import plots, run_folder
+    from rzjax import atomic, plots
+    from rzjax.reward.config import describe
 
     seeds = len(results[modes_run[0]])
     title = (f"{task}: {' vs '.join(modes_run)} ({seeds} seeds; "
-             f"{'/'.join(sorted(labels)) or 'dense'})")
+             f"{'/'.join(sorted(labels)) or describe(None)})")
     path = plots.plot_compare({m: [r.metrics for r in rs] for m, rs in results.items()},
                               os.path.join(out, "compare.png"), title)
     summary = {m: [r.final_eval for r in rs] for m, rs in results.items()}
-    run_folder.atomic_write_json(os.path.join(out, "compare_summary.json"), summary)
+    atomic.write_json(os.path.join(out, "compare_summary.json"), summary)
     print(f"comparison plot: {path}")
 
 

@@ -93,7 +93,7 @@ def test_run_folder_files(tmp_path, plant):
     for row in ROWS:
         rf.on_eval(row)
     rf.on_end(TrainResult(None, None, ROWS, {"success_once": 0.5, "steps": 10.0}))
-    run_folder.atomic_write_json(str(out / "compare_summary.json"), {"dense": []})
+    atomic.write_json(str(out / "compare_summary.json"), {"dense": []})
     assert not start.claim.active  # released when the run ended
 
 
@@ -182,7 +182,7 @@ def test_clip_cache_entry_replaces_a_planted_link(tmp_path, monkeypatch):
 
     from rzjax import clip
     from rzjax.clip import config as clip_config
-    from rzjax.clip import convert as convert_mod
+    from rzjax.clip import conversion as convert_lib
     from rzjax.clip import hub
     from rzjax.clip.checkpoint import expected_keys
 
@@ -194,7 +194,7 @@ def test_clip_cache_entry_replaces_a_planted_link(tmp_path, monkeypatch):
     src = tmp_path / "download.safetensors"
     save_file(sd, str(src))
     monkeypatch.setattr(hub, "model", lambda name: clip_config._Model(tiny, "owner/repo"))
-    monkeypatch.setattr(convert_mod, "download", lambda *a, **k: str(src))
+    monkeypatch.setattr(convert_lib, "download", lambda *a, **k: str(src))
     root = tmp_path / "cache"
     target = root / hub.cache_key("x", "owner/repo", "open_clip_model.safetensors", None)
     target.parent.mkdir(parents=True)
@@ -232,7 +232,7 @@ def test_no_source_writes_a_file_around_the_atomic_writer():
         assert RAW.search(raw), raw  # the scan sees the writes it is there to catch
     assert SAVERS.search("fig.savefig(path)") and not RAW.search("atomic.write_text(p, t)")
     offenders = []
-    for root in ("rzjax", "tasks"):
+    for root in ("rzjax", "tasks", "bench"):
         for path in sorted((REPO / root).rglob("*.py")):
             rel = path.relative_to(REPO).as_posix()
             if rel == "rzjax/atomic.py":
@@ -244,3 +244,13 @@ def test_no_source_writes_a_file_around_the_atomic_writer():
                 if RAW.search(code) or (SAVERS.search(code) and "tmp" not in code):
                     offenders.append(f"{rel}:{n}: {line.strip()}")
     assert offenders == [], "\n".join(offenders)
+
+
+def test_csv_rows_are_written_whole_or_not_at_all(tmp_path):
+    path = tmp_path / "rows.csv"
+    atomic.write_rows(path, [{"a": 1}, {"a": 2, "b": 3}], ["a", "b"])
+    whole = b"a,b\r\n1,\r\n2,3\r\n"  # csv.DictWriter's own lines; a missing key left empty
+    assert path.read_bytes() == whole
+    with pytest.raises(ValueError):  # a key outside the header: nothing written
+        atomic.write_rows(path, [{"a": 1, "c": 2}], ["a", "b"])
+    assert path.read_bytes() == whole and os.listdir(tmp_path) == ["rows.csv"]

@@ -9,7 +9,6 @@ line ``python -m rzjax.train`` is ``rzjax.train_cli``, a script on top of this l
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -175,6 +174,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
 
     with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
         from brax.training.agents.ppo import train as ppo_train
+    from rzjax.clip.config import has_random_weights
     from rzjax.evaluate import FINAL_EVAL_KEY_OFFSET, make_evaluator, summarize
     from rzjax.reward.config import describe
 
@@ -188,7 +188,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     ppo.validate(devices * jax.process_count())
     episode_length = int(getattr(env, "episode_length", 50))
     reward_kwargs = {}
-    label, built = describe(None), None
+    label, built, random_weights = describe(None), None, False
     if config.reward is not None:
         from rzjax.reward import RewardZero
 
@@ -199,6 +199,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
         rz = RewardZero.create(env, goal=config.goal or None, clip=clip_model,
                                config=config.reward, reference=_reference(config, env))
         label, built = rz.model_name, rz.config
+        random_weights = has_random_weights(rz.embedder)
         # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
         reward_kwargs = rz.ppo_kwargs(env)
     restore_path, offset = restore
@@ -206,7 +207,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
                   start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset),
-                  reward_config=built)
+                  reward_config=built, random_weights=random_weights)
     for cb in callbacks:
         cb.on_start(run)
 
@@ -231,9 +232,3 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     for cb in callbacks:
         cb.on_end(result)
     return result
-
-
-if __name__ == "__main__":  # ``python -m rzjax.train``: the command line on top of this module
-    from rzjax.train_cli import main
-
-    sys.exit(main())
