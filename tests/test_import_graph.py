@@ -16,7 +16,9 @@ PACKAGES = (("rzjax", "rzjax"), ("tasks", "rzjax.tasks"))  # folder -> package (
 KNOWN_CIRCLES = [
     {"rzjax.registry", "rzjax.tasks", "rzjax.tasks.registry"},
     {"rzjax.completion.benchmark", "rzjax.completion.evaluator", "rzjax.completion.metrics"},
-    {"rzjax.reward.reward_zero", "rzjax.reward.wrapper"},
+    # Type names only (TYPE_CHECKING) and one lazy call: the env wrapper and the span
+    # calibration take the RewardZero value that builds them.
+    {"rzjax.reward.calibration", "rzjax.reward.reward_zero", "rzjax.reward.wrapper"},
 ]
 # The command lines: scripts on top of the library (rzjax.cli is what they share).
 CLI_MODULES = {
