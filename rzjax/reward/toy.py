@@ -52,7 +52,7 @@ class PointMass(Env):
             raise ValueError(f"episode_length={episode_length!r} must be an int >= 1")
         self._episode_length = episode_length
         self._mj_model = mujoco.MjModel.from_xml_string(_XML)
-        self._mjx_model = mjx.put_model(self._mj_model)
+        self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
         self._target = jnp.asarray(target, jnp.float32)
         self._n_substeps = n_substeps
         self._physics = physics
@@ -99,7 +99,7 @@ class PointMass(Env):
     def reset(self, rng: jax.Array) -> State:
         """Start within 5 cm of the origin, at rest."""
         qpos = jax.random.uniform(rng, (2,), minval=-0.05, maxval=0.05)
-        data = mjx.make_data(self._mjx_model).replace(qpos=qpos)
+        data = mjx.make_data(self._mjx_model, impl="jax").replace(qpos=qpos)
         if self._physics == "mjx":
             data = mjx.forward(self._mjx_model, data)
         zero = jnp.zeros(())
