@@ -16,7 +16,6 @@ Writes results/scaling/{scaling.csv,scaling.json} and prints a table.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -58,7 +57,7 @@ def main() -> int:
 
     from rzjax.experiment import ExperimentConfig
     from rzjax.registry import ppo_config
-    from rzjax.reward import RewardZeroConfig
+    from rzjax.reward import RewardZeroConfig, describe
     from rzjax.train import make_env
 
     if args.quick:
@@ -93,7 +92,7 @@ def main() -> int:
             row = {"reward": reward, "devices": n, "num_envs": num_envs,
                    "envs_per_device": args.envs_per_device,
                    "interval": args.interval if reward != "dense" else "",
-                   "reward_model": label if reward != "dense" else "none",
+                   "reward_model": label if reward != "dense" else describe(None),
                    "device": f"{n}x {kind}", "note": ""}
             try:
                 config = ExperimentConfig(task=args.task, ppo=ppo, reward=rz, max_devices=n)
@@ -122,12 +121,10 @@ def main() -> int:
 
 def _write(out: str, rows: list[dict]):
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, "scaling.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out, "scaling.json"), "w") as f:
-        json.dump(rows, f, indent=2)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_rows(os.path.join(out, "scaling.csv"), rows, FIELDS)
+    atomic.write_text(os.path.join(out, "scaling.json"), json.dumps(rows, indent=2))
 
 
 if __name__ == "__main__":

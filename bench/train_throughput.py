@@ -17,7 +17,6 @@ Writes results/train_throughput/{throughput.csv,throughput.json} and prints a ta
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import platform
@@ -65,7 +64,7 @@ def throughput(args) -> list[dict]:
 
     from rzjax.experiment import ExperimentConfig
     from rzjax.registry import ppo_config
-    from rzjax.reward import RewardZeroConfig
+    from rzjax.reward import RewardZeroConfig, describe
     from rzjax.train import make_env
 
     env = make_env(args.task)
@@ -93,7 +92,7 @@ def throughput(args) -> list[dict]:
         row = {"row": name, "reward": mode, "interval": interval or "",
                "reward_model": (f"{label}, attention {args.clip_attention}"
                                 f"{', no shadows' if args.no_shadows else ''}"
-                                if mode != "dense" else "none"),
+                                if mode != "dense" else describe(None)),
                "resolution": args.resolution if mode != "dense" else "",
                "num_envs": ppo.num_envs, "device": _device(), "note": ""}
         try:
@@ -118,12 +117,11 @@ def throughput(args) -> list[dict]:
 
 def _write(out: str, name: str, rows: list[dict]):
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, f"{name}.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=FIELDS, restval="")
-        w.writeheader()
-        w.writerows(rows)
-    with open(os.path.join(out, f"{name}.json"), "w") as f:
-        json.dump({"rows": rows, "host": platform.node()}, f, indent=2)
+    from rzjax import atomic  # local: bench sets XLA flags before rzjax loads
+
+    atomic.write_rows(os.path.join(out, f"{name}.csv"), rows, FIELDS)
+    atomic.write_text(os.path.join(out, f"{name}.json"),
+                      json.dumps({"rows": rows, "host": platform.node()}, indent=2))
 
 
 def main() -> int:

@@ -18,11 +18,12 @@ import sys
 import time
 from typing import Any
 
+from rzjax import atomic
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
-from rzjax.run_folder import ResumePoint, atomic_write_json
+from rzjax.run_folder import ResumePoint
 
 __all__ = ["Checkpointer", "CompileTime", "EvalLines", "ProgressBar", "RunFolder",
-           "eval_line", "final_line", "run_metadata"]
+           "eval_line", "final_line", "potential_text", "run_metadata", "threshold_text"]
 
 # jax.monitoring events of tracing, lowering and XLA compilation (jax._src.dispatch).
 COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration",
@@ -45,6 +46,24 @@ def run_metadata(cfg: ExperimentConfig, env: Any, reward_model: str) -> dict[str
             "code_version": code_version(), "devices": [str(d) for d in jax.devices()]}
 
 
+def threshold_text(rc: Any) -> str:
+    """One line saying where the completion bonus sigma(k (Phi_hat - tau)) is read."""
+    if rc.tau_mode == "absolute":
+        return f"sigma({rc.k:g} (Phi - {rc.tau:g})) (tau_mode=absolute)"
+    return (f"sigma({rc.k:g} ((Phi - Phi(s0)) / {rc.tau_span:.4g} - {rc.tau:g})) "
+            f"(tau_mode=relative, tau_span={rc.tau_span:.4g})")
+
+
+def potential_text(row: dict[str, float]) -> str:
+    """`` phi mean [min, max] sigma mean`` of a row's training episodes ('' without them)."""
+    keys = ("episode/potential/mean", "episode/potential/min", "episode/potential/max",
+            "episode/activation/mean")
+    if not all(k in row for k in keys):
+        return ""
+    mean, lo, hi, act = (row[k] for k in keys)
+    return f" phi {mean:.3f} [{lo:.3f}, {hi:.3f}] sigma {act:.3f}"
+
+
 class RunFolder(Callback):
     """metadata.json, metrics.csv + TensorBoard (every row), final.json and plots at the end.
 
@@ -62,11 +81,13 @@ class RunFolder(Callback):
 
     def on_start(self, run: RunInfo) -> None:
         """Write metadata.json (atomically) and open the logger with the kept rows."""
-        from rzjax.logging_utils import RunLogger
+        from rzjax.metrics_log import RunLogger
 
         self.tag = run.tag
         meta = {**run_metadata(run.config, run.env, run.reward_model), "resumed_from": None,
                 "trained_steps": run.end_step}
+        if run.reward_config is not None:  # the span a relative tau used (measured or set)
+            meta["tau_span"] = run.reward_config.tau_span
         if self.start.metadata is not None:  # resumed: the recorded config stays the record
             resumes = list(self.start.metadata.get("resumes", []))
             resumes.append({"from": self.start.checkpoint, "step": self.start.step,
@@ -78,7 +99,7 @@ class RunFolder(Callback):
         self.metadata = meta
         self.requested = run.config.ppo.num_timesteps  # this run's ask (a resume may change it)
         os.makedirs(self.out_dir, exist_ok=True)
-        atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
+        atomic.write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         header = (f"task={meta['task']} reward={meta['reward']} seed={meta['seed']} "
                   f"reward_model={meta['reward_model']}")
         self.logger = RunLogger(self.out_dir, header, self.start.rows)
@@ -95,11 +116,11 @@ class RunFolder(Callback):
         trained = int(result.final_eval.get("steps", meta.get("trained_steps") or 0))
         if trained != meta.get("trained_steps"):  # the record states what happened
             self.metadata = meta = {**meta, "trained_steps": trained}
-            atomic_write_json(os.path.join(self.out_dir, "metadata.json"), meta)
+            atomic.write_json(os.path.join(self.out_dir, "metadata.json"), meta)
         final = {**result.final_eval, "reward_model": meta["reward_model"], "task": meta["task"],
                  "reward": meta["reward"], "seed": meta["seed"],
                  "num_timesteps": self.requested}
-        atomic_write_json(os.path.join(self.out_dir, "final.json"), final)
+        atomic.write_json(os.path.join(self.out_dir, "final.json"), final)
         plots.plot_run(self.logger.rows, self.out_dir, self.tag)
         self.logger.close()
         if self.start.claim is not None:
@@ -141,12 +162,13 @@ class Checkpointer(Callback):
 
 
 def eval_line(tag: str, row: dict[str, float]) -> str:
-    """One evaluation row as a log line: step, env steps/s and the three success metrics."""
+    """One evaluation row as a log line: step, env steps/s, the three success metrics and,
+    with Reward-Zero, its training episodes' Phi and sigma (``potential_text``)."""
     nan = float("nan")
     return (f"[{tag}] step {int(row['step'])}: sps {row.get('env_steps_per_s', nan):.0f} "
             f"success_once {row.get('eval/success_once', nan):.3f} "
             f"success_at_end {row.get('eval/success_at_end', nan):.3f} "
-            f"return {row.get('eval/return', nan):.3f}")
+            f"return {row.get('eval/return', nan):.3f}" + potential_text(row))
 
 
 def final_line(tag: str, result: TrainResult) -> str:
@@ -167,8 +189,10 @@ class EvalLines(Callback):
         self.tag = ""
 
     def on_start(self, run: RunInfo) -> None:
-        """Remember the run's tag."""
+        """Remember the run's tag; log where the completion bonus is read (Reward-Zero)."""
         self.tag = run.tag
+        if run.reward_config is not None:
+            self.log(f"[{self.tag}] completion bonus: {threshold_text(run.reward_config)}")
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Log the row's headline numbers (the untrained step-0 row too)."""
@@ -239,6 +263,9 @@ class ProgressBar(Callback):
         total = run.end_step or run.config.ppo.num_timesteps
         self.bar = tqdm(total=total, initial=self.last, desc=self.tag,
                         unit="step", unit_scale=True, file=sys.stdout)
+        rc = run.reward_config
+        if self.lines and rc is not None:
+            self.bar.write(f"[{self.tag}] completion bonus: {threshold_text(rc)}")
 
     def on_eval(self, row: dict[str, float]) -> None:
         """Advance the bar and print the row's headline numbers."""

@@ -78,7 +78,8 @@ PPO_FLAGS = (
 REWARD_FLAGS = (
     ("--alpha", "alpha", "CLIP-direct goal weight"),
     ("--beta", "beta", "completion bonus (paper experiments 0.1; method section 0.5)"),
-    ("--tau", "tau", "completion threshold of sigma(k (Phi - tau))"),
+    ("--tau", "tau", "completion threshold of sigma(k (Phi - tau)): a value of Phi "
+     "(--tau-mode absolute) or a fraction of the way from Phi(s0) to the goal (relative)"),
     ("--k", "k", "completion steepness"),
     ("--interval", "interval", "recompute Phi every N steps (paper 25)"),
     ("--weight", "weight", "w in r_env + w*R"),
@@ -122,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
         CLIP_DTYPES,
         POTENTIALS,
         R_BASES,
+        TAU_MODES,
         RewardZeroConfig,
     )
     from rzjax.video_callback import VIDEO_DEFAULTS
@@ -158,6 +160,11 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, field, text in REWARD_FLAGS:
         _add(g, flag, type=_field_type(RewardZeroConfig, field), default_text=str(rz[field]),
              metavar=_metavar(flag), help=text)
+    _add(g, "--tau-mode", choices=TAU_MODES, default_text=rz["tau_mode"],
+         help="absolute: sigma(k (Phi - tau)), the paper's; relative: tau and k read on "
+              "(Phi - Phi(s0)) / tau_span, the potential's rise from start to goal measured on "
+              "the task's stored episodes, so the bonus fires in a CLIP potential's range "
+              "(docs/reward.md)")
     _add(g, "--r-base", choices=R_BASES, default_text=rz["r_base"],
          help="difference: Phi_t - Phi_t-1; potential: Phi_t")
     g.add_argument("--no-shadows", action="store_true",
@@ -220,7 +227,7 @@ def flag_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
         ppo["policy_hidden"] = ppo["value_hidden"] = tuple(args.hidden)
     reward = {field: getattr(args, field) for _, field, _ in REWARD_FLAGS
               if getattr(args, field) is not None}
-    for flag in ("potential", "r_base", "clip_dtype", "clip_attention"):
+    for flag in ("potential", "tau_mode", "r_base", "clip_dtype", "clip_attention"):
         if getattr(args, flag) is not None:
             reward[flag] = getattr(args, flag)
     if args.no_shadows:

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from rzjax import validate
 
 RANDOM_FIXTURE = "tiny-random"  # the random-weight test fixture's model name
 RANDOM_FIXTURE_LABEL = f"{RANDOM_FIXTURE} (RANDOM WEIGHTS, test fixture, not CLIP)"
 ACTIVATIONS = ("quick_gelu", "gelu")
+# Longest sequence of the fused Pallas attention kernel: it keeps a [T_pad, T_pad] fp32 score
+# tile on chip, which beyond 256 tokens does not fit (rzjax.clip.pallas_attention).
+PALLAS_MAX_SEQ = 256
 
 # OpenAI preprocessing constants (openai/CLIP clip/clip.py `_transform`).
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
@@ -68,10 +71,7 @@ class CLIPConfig:
     @classmethod
     def from_dict(cls, d: dict) -> CLIPConfig:
         """Inverse of `to_dict`; unknown keys raise a ValueError naming them."""
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - fields)
-        if unknown:
-            raise ValueError(f"unknown CLIPConfig keys {unknown}; valid keys: {sorted(fields)}")
+        validate.check_known(d, validate.field_names(cls), "CLIPConfig keys")
         return cls(**d)
 
 
@@ -141,6 +141,14 @@ def describe(config: CLIPConfig) -> str:
     if config.random_fixture:  # a full-size architecture with random weights (benchmarks)
         return f"{config.name} architecture, RANDOM WEIGHTS (test fixture, not CLIP)"
     return f"CLIP {config.name} ({config.activation})"
+
+
+def has_random_weights(model: Any) -> bool:
+    """Whether `model` (a ``LoadedCLIP``, a ``ClipEmbedder``: anything whose ``config`` is a
+    ``CLIPConfig``) holds random weights, a test fixture whose scores mean nothing; False for
+    None and for other image/text models."""
+    config = getattr(model, "config", None)
+    return isinstance(config, CLIPConfig) and config.random_fixture
 
 
 def image_flops(config: CLIPConfig) -> float:

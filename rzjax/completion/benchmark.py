@@ -17,6 +17,7 @@ import jax
 import numpy as np
 
 from rzjax import validate
+from rzjax.clip.config import has_random_weights
 from rzjax.completion import paper
 from rzjax.completion.episodes import (
     Episode,
@@ -42,6 +43,7 @@ from rzjax.completion.evaluator import measure_latency as _latency
 from rzjax.completion.metrics import EPSILON
 from rzjax.completion.paper import TASK_ORDER
 from rzjax.render.options import MAX_RESOLUTION
+from rzjax.reward.config import RewardZeroConfig
 
 __all__ = ["PAPER_SOURCES", "BenchConfig", "BenchResult", "run_benchmark", "seeded_stages"]
 
@@ -78,6 +80,8 @@ class BenchConfig:
     skip_failed_tasks: bool = False  # drop (and report) tasks whose oracle never succeeds
     max_attempts: int | None = None  # seeds tried per task; None = 2x needed (>= needed + 2)
     paper_episodes: str = "stored"  # one of PAPER_SOURCES
+    tau: float = RewardZeroConfig.tau  # the completion bonus the report evaluates (bonus.py)
+    k: float = RewardZeroConfig.k
 
     def __post_init__(self):
         validate.check_fields(self, _RULES)
@@ -115,6 +119,8 @@ _RULES = {
                                lambda v: all(validate.is_sentence(s) for _, s in v)),
     "max_attempts": validate.at_least(1),
     "paper_episodes": validate.one_of(PAPER_SOURCES),
+    "tau": validate.ANY,
+    "k": validate.above(0),
 }
 
 
@@ -141,6 +147,7 @@ class BenchResult:
     timings: dict[str, float]
     captioner_name: str | None = None
     missing_tasks: dict[str, str] = dataclasses.field(default_factory=dict)
+    random_weights: bool = False  # the embedder's CLIP weights are random (clip_label says so)
 
 
 def run_benchmark(
@@ -281,6 +288,7 @@ def run_benchmark(
     return BenchResult(
         config=config,
         clip_label=clip_label,
+        random_weights=has_random_weights(embedder),
         device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
         methods=methods,
         tasks=tasks,

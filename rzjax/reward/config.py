@@ -9,6 +9,7 @@ from rzjax import validate
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
 SHAPING_MODES = ("dense+zero", "zero")  # how R joins the env reward
+TAU_MODES = ("absolute", "relative")  # the scale tau and k are read on (shaping.threshold)
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
 CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 # Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
@@ -33,8 +34,19 @@ class RewardZeroConfig:
       r_base: "difference" (Phi_t - Phi_{t-1}, potential-based shaping) or "potential" (Phi_t).
       beta: completion-bonus weight. The paper's method section quotes 0.5, its experiments
         and ablation (0.05 / 0.1 / 0.2) use 0.1; we default to the experiments' 0.1.
-      tau: activation threshold of sigma(k (Phi - tau)); paper default 0.7.
+      tau: activation threshold of sigma(k (Phi_hat - tau)); paper default 0.7.
       k: activation steepness; paper default 10.
+      tau_mode: the scale ``tau`` and ``k`` are read on. "absolute" (the paper's):
+        Phi_hat = Phi. "relative": Phi_hat = (Phi - Phi(s0)) / tau_span, the fraction of the
+        way from the episode's start potential to the goal (tau = 0.7: 70 % of the way), so
+        the bonus fires in any potential's own range; ``rzjax.reward.shaping.threshold``.
+      tau_span: Phi(goal) - Phi(s0) of a reference episode, the potential's rise from start to
+        goal (relative mode only; > 0). None: the oracle's own span (oracle_goal -
+        oracle_start); CLIP potentials calibrate it in ``RewardZero.create`` from reference
+        start and goal states (``rzjax.reward.calibration``).
+      oracle_start, oracle_goal: the oracle potential's Phi at progress 0 and 1
+        (Phi = start + (goal - start) * progress); the defaults give progress itself, other
+        values put the oracle into another potential's range (e.g. CLIP-direct's).
       weight: w in r = r_env + w * R ("dense+zero" mode).
       mode: "dense+zero" adds w*R to the env reward, "zero" uses R alone.
       interval: the potential is recomputed every ``interval`` env steps (global counter) and
@@ -57,6 +69,10 @@ class RewardZeroConfig:
     beta: float = 0.1
     tau: float = 0.7
     k: float = 10.0
+    tau_mode: str = "absolute"
+    tau_span: float | None = None
+    oracle_start: float = 0.0
+    oracle_goal: float = 1.0
     weight: float = 1.0
     mode: str = "dense+zero"
     interval: int = 1
@@ -71,11 +87,19 @@ class RewardZeroConfig:
         if self.potential == "vlmrm" and not self.baseline_prompts:
             validate.fail(self, "baseline_prompts",
                           'potential="vlmrm" needs at least one baseline prompt')
+        if self.oracle_goal <= self.oracle_start:
+            validate.fail(self, "oracle_goal", f"must be > oracle_start={self.oracle_start:g} "
+                          "(the oracle potential rises with progress)")
 
     @property
     def uses_clip(self) -> bool:
         """Whether this configuration renders frames and runs CLIP."""
         return self.potential != "oracle"
+
+    @property
+    def oracle_span(self) -> float:
+        """The oracle potential's rise from progress 0 to progress 1."""
+        return self.oracle_goal - self.oracle_start
 
 
 # What every field allows beyond its type (rzjax.validate; tests keep the table complete).
@@ -88,6 +112,11 @@ RULES = {
     "beta": validate.at_least(0),
     "tau": validate.ANY,
     "k": validate.above(0),
+    "tau_mode": validate.one_of(TAU_MODES),
+    "tau_span": validate.Rule("> 0 (the potential's rise from the start to the goal)",
+                              lambda v: v > 0),
+    "oracle_start": validate.ANY,
+    "oracle_goal": validate.ANY,
     "weight": validate.ANY,
     "mode": validate.one_of(SHAPING_MODES),
     "interval": validate.at_least(1),
