@@ -149,7 +149,7 @@ def test_warp_steps_like_mujoco():
             for _ in range(env.config.n_substeps):
                 mujoco.mj_step(m, d)
             # The Panda's joints to float32 rounding; the cube, settling on the table, to
-            # 1 mm (Warp and C MuJoCo rest it 0.3 mm apart after the first step).
+            # 1 mm (Warp and C MuJoCo rested it 0.3 mm apart in one step of this rollout).
             np.testing.assert_allclose(qpos1[i][:9], d.qpos[:9], atol=1e-5)
             np.testing.assert_allclose(qpos1[i], d.qpos, atol=1e-3)
 
