@@ -137,3 +137,21 @@ def test_run_info_says_whether_the_reward_scores_with_random_weights(clip_name, 
         train(config, [StopAtStart()], clip_model=model)
     assert seen[0].random_weights is random
     assert clip.has_random_weights(model) is random and not clip.has_random_weights(object())
+
+
+def test_epoch_row_keeps_the_newest_episode_metrics_when_no_episode_ended():
+    """Brax logs a window's episode metrics only if an episode ended in it (the other windows
+    carry only episode/sps): the epoch row keeps each key's newest value."""
+    from types import SimpleNamespace
+
+    from rzjax.train import _EvalSchedule
+
+    schedule = _EvalSchedule(SimpleNamespace(seed=0), env=None, episode_length=50, callbacks=[],
+                             run=SimpleNamespace(start_step=0, restore=None))
+    schedule.progress_fn(100, {"episode/sps": 5.0, "episode/potential/mean": 0.25,
+                               "episode/sum_reward": 3.0})
+    schedule.progress_fn(200, {"episode/sps": 7.0})  # no episode ended in this window
+    schedule.progress_fn(200, {"training/policy_loss": 0.5, "training/sps": 9.0})
+    row = schedule.rows[-1]
+    assert row["episode/potential/mean"] == 0.25 and row["episode/sum_reward"] == 3.0
+    assert row["episode/sps"] == 7.0 and row["training/policy_loss"] == 0.5

@@ -107,10 +107,14 @@ class _EvalSchedule:
             self._emit(0, self._eval)
 
     def record_episodes(self, metrics: dict) -> None:
-        """Keep the newest training-episode metrics (Brax's loss keys are logged once, below)."""
-        self._episodes = {k: v for k, v in metrics.items()
-                          if k.split("/", 1)[1] not in _LOSS_KEYS
-                          and not k.startswith("episode/policy_dist")}
+        """Keep the newest value of each training-episode metric (Brax's loss keys are logged
+        once, below)."""
+        # Brax logs a window's episode metrics only if an episode ended in it; envs that reset
+        # together end their episodes in the same few windows, and the others carry only
+        # episode/sps: a key keeps its last value until episodes end again.
+        self._episodes = {**self._episodes, **{k: v for k, v in metrics.items()
+                                               if k.split("/", 1)[1] not in _LOSS_KEYS
+                                               and not k.startswith("episode/policy_dist")}}
 
     def end_epoch(self, step: int, metrics: dict) -> None:
         """The epoch's row (evaluation + episodes + losses), then its parameters' checkpoint."""
