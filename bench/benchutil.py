@@ -64,6 +64,21 @@ def parse_impls(text: str) -> list[str]:
     return impls
 
 
+def add_impl_flag(ap, note: str = "") -> None:
+    """``--impl IMPL,...`` on parser ``ap``: physics backends (default jax), parsed by
+    ``parse_impls`` into a list; a bad list is argparse's one-line usage error."""
+    import argparse
+
+    def impls(text: str) -> list[str]:
+        try:
+            return parse_impls(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e).removeprefix("--impl ")) from None
+
+    ap.add_argument("--impl", type=impls, default="jax", metavar="IMPL,...",
+                    help=f"physics backends (TaskConfig.impl), e.g. jax,warp{note}")
+
+
 def parse_variants(text: str) -> list[tuple[str, dict]]:
     """'base;ls_iterations=4,cone=elliptic' -> [('base', {}), ('ls_iterations=4,...', {...})]."""
     items = [v.strip() for v in text.split(";") if v.strip()]

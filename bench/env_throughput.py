@@ -36,7 +36,7 @@ import sys
 import time
 import traceback
 
-from benchutil import parse_impls, parse_variants, write_results  # noqa: E402  (bench/ on path)
+from benchutil import add_impl_flag, parse_variants, write_results  # noqa: E402  (bench/ on path)
 
 GOAL = {"push_cube": (4096, 300_000)}
 FIELDS = ["task", "impl", "variant", "num_envs", "steps", "env_steps_per_s", "compile_s", "run_s",
@@ -55,19 +55,13 @@ def _parse():
     ap.add_argument("--cpu-steps", type=int, default=400, help="control steps of the CPU baseline")
     ap.add_argument("--variants", default="base",
                     help="';'-separated override sets 'k=v,k=v' ('base' = task defaults)")
-    ap.add_argument("--impl", default="jax", metavar="IMPL,...",
-                    help="physics backends (TaskConfig.impl), e.g. jax,warp")
+    add_impl_flag(ap)
     ap.add_argument("--skip-cpu", action="store_true", help="skip the MuJoCo CPU baseline")
     ap.add_argument("--compile-only", action="store_true",
                     help="only compile every row (fills JAX_COMPILATION_CACHE_DIR so parallel "
                          "per-task warm-up runs cut a timed run's compile time)")
     ap.add_argument("--out", default="results/env_throughput")
-    args = ap.parse_args()
-    try:
-        args.impl = parse_impls(args.impl)
-    except ValueError as e:
-        ap.error(str(e))
-    return args
+    return ap.parse_args()
 
 
 def cpu_baseline(env, steps: int, seed: int = 0) -> float:

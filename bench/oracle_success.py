@@ -25,7 +25,7 @@ import time
 import traceback
 
 import numpy as np
-from benchutil import parse_impls, parse_overrides, write_results  # noqa: E402  (bench/ on path)
+from benchutil import add_impl_flag, parse_overrides, write_results  # noqa: E402  (bench/ on path)
 
 REQUIRED = 0.9
 FIELDS = ["task", "impl", "seeds", "oracle_success", "random_success", "mean_first_success_step",
@@ -43,16 +43,9 @@ def _parse():
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--set", default="", metavar="K=V,...",
                     help="task config overrides for every task, e.g. ls_iterations=4")
-    ap.add_argument("--impl", default="jax", metavar="IMPL,...",
-                    help="physics backends (TaskConfig.impl), e.g. jax,warp; the first is the "
-                         "reference of seeds_differ")
+    add_impl_flag(ap, "; the first is the reference of seeds_differ")
     ap.add_argument("--out", default="results/oracle_success")
-    args = ap.parse_args()
-    try:
-        args.impl = parse_impls(args.impl)
-    except ValueError as e:
-        ap.error(str(e))
-    return args
+    return ap.parse_args()
 
 
 def evaluate(env, seeds) -> dict:

@@ -73,7 +73,7 @@ class RunFolder(Callback):
 
     def __init__(self, out_dir: str, start: ResumePoint | None = None):
         self.out_dir = os.path.abspath(out_dir)
-        self.start = start or ResumePoint(None, 0, [], None)
+        self.start = start or ResumePoint()
         self.logger = None
         self.metadata: dict[str, Any] = {}
         self.requested = 0

@@ -26,11 +26,11 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
-from rzjax import quiet_imports, xla_cpu
+from rzjax import noise, quiet_imports, xla_cpu
 from rzjax.errors import UsageError, UserError
+from rzjax.noise import DEBUG_ENV
 
 DEBUG_FLAG = "--debug"
-DEBUG_ENV = "RZJAX_DEBUG"
 EXIT_ERROR = 1
 EXIT_USAGE = 2  # argparse's code for a bad flag
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what shells report for Ctrl-C
@@ -82,8 +82,7 @@ def usage_line(prog: str, message: str) -> str:
 def debug_enabled(argv: Sequence[str] | None = None) -> bool:
     """True with `--debug` in `argv` (default sys.argv[1:]) or RZJAX_DEBUG=1/true/yes in env."""
     args = sys.argv[1:] if argv is None else argv
-    env = os.environ.get(DEBUG_ENV, "").strip().lower()
-    return DEBUG_FLAG in args or env in ("1", "true", "yes", "on")
+    return DEBUG_FLAG in args or noise.debug_env()
 
 
 def one_line(exc: BaseException) -> str:
@@ -109,7 +108,8 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: Sequence[str]
 
     Before `main` runs, mujoco.mjx's optional-backend notices are filtered out of stdout
     (`rzjax.quiet_imports`) and the fast XLA:CPU settings are set (`rzjax.xla_cpu`).
-    `debug` (default: `debug_enabled(argv)`) re-raises instead.
+    `debug` (default: `debug_enabled(argv)`) re-raises instead, and shows the library's
+    contained noise (`rzjax.noise.shown`).
     Ctrl-C prints `interrupted` or `interrupted: <on_interrupt()>` (e.g. where the last
     checkpoint is) and returns 130. argparse's own usage errors (SystemExit 2) pass through.
     """
@@ -119,7 +119,8 @@ def run_main(main: Callable[[list[str] | None], int | None], argv: Sequence[str]
     if debug is None:
         debug = debug_enabled(argv)
     try:
-        code = main(argv)
+        with noise.shown(debug):
+            code = main(argv)
     except KeyboardInterrupt:
         if debug:
             raise

@@ -12,7 +12,7 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from rzjax import validate
-from rzjax.clip.config import model_names
+from rzjax.clip.config import DEFAULT_MODEL, model_names
 from rzjax.ppo_config import PPOConfig
 from rzjax.registry import check_overrides, ppo_config
 from rzjax.registry import names as env_names
@@ -21,11 +21,10 @@ if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package i
     # and the command line imports this module before it quiets mujoco's import notices
     from rzjax.reward.config import RewardZeroConfig
 
-REWARD_MODES = ("dense", "zero", "dense+zero")
 # Seeds are PRNG keys and name run folders: non-negative, at most int32's maximum.
 MAX_SEED = 2**31 - 1
 
-__all__ = ["REWARD_MODES", "Callback", "ExperimentConfig", "RunInfo", "TrainResult",
+__all__ = ["Callback", "ExperimentConfig", "RunInfo", "TrainResult",
            "experiment"]
 
 
@@ -40,8 +39,10 @@ class ExperimentConfig:
       ppo: Brax PPO settings; None (the default) takes the task's tuned ones
         (``rzjax.registry.ppo_config(task)``). A task without tuned settings (your own env
         passed to ``train(..., env=...)``) needs an explicit ``ppo``.
-      reward: the Reward-Zero config, or None for the env's dense reward alone. Its ``mode``
-        says whether Reward-Zero is added to the dense reward ("dense+zero") or replaces it.
+      reward: the Reward-Zero config, or None (the default) for the env's dense reward alone:
+        nothing scores frames unless you ask. Its ``mode`` says whether Reward-Zero is added to
+        the dense reward ("dense+zero") or replaces it ("zero"). (``python -m rzjax.train``,
+        a tool for the method, defaults to "dense+zero" instead; ``--reward dense`` for this.)
       clip: the CLIP model whose embeddings score frames (``rzjax.clip.model_names()``; only
         used when ``reward`` needs CLIP).
       goal: goal sentences (a prompt ensemble); empty = the task's own goal.
@@ -56,7 +57,7 @@ class ExperimentConfig:
     task: str = "push_cube"
     ppo: PPOConfig | None = None
     reward: RewardZeroConfig | None = None
-    clip: str = "ViT-B-32"
+    clip: str = DEFAULT_MODEL
     goal: tuple[str, ...] = ()
     seed: int = 0
     task_overrides: tuple[tuple[str, Any], ...] = ()
@@ -84,8 +85,10 @@ class ExperimentConfig:
 
     @property
     def reward_mode(self) -> str:
-        """"dense" (no Reward-Zero), "dense+zero" or "zero"."""
-        return "dense" if self.reward is None else self.reward.mode
+        """"dense" (no Reward-Zero), "dense+zero" or "zero" (``rzjax.reward.config.mode_of``)."""
+        from rzjax.reward.config import mode_of
+
+        return mode_of(self.reward)
 
     @property
     def uses_clip(self) -> bool:
@@ -97,25 +100,26 @@ class ExperimentConfig:
         return dataclasses.replace(self, **changes)
 
 
-def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
-               reward_config: RewardZeroConfig | None = None, clip: str = "ViT-B-32",
-               goal: tuple[str, ...] = (), task_overrides: Mapping[str, Any] | None = None,
-               final_eval_envs: int = 64, train_metrics: bool = True,
-               evaluate: bool = True, **ppo_overrides) -> ExperimentConfig:
+def experiment(task: str = ExperimentConfig.task, reward: str = "dense", *,
+               seed: int = ExperimentConfig.seed, reward_config: RewardZeroConfig | None = None,
+               clip: str = ExperimentConfig.clip, goal: tuple[str, ...] = ExperimentConfig.goal,
+               task_overrides: Mapping[str, Any] | None = None,
+               final_eval_envs: int = ExperimentConfig.final_eval_envs,
+               train_metrics: bool = ExperimentConfig.train_metrics,
+               evaluate: bool = ExperimentConfig.evaluate, **ppo_overrides) -> ExperimentConfig:
     """An ``ExperimentConfig`` from the task's tuned PPO config plus keyword overrides.
 
-    ``reward`` is a mode ("dense", "dense+zero", "zero"); for the Reward-Zero modes
-    ``reward_config`` (default ``RewardZeroConfig()``) gets that mode.
+    ``reward`` is a mode (``rzjax.reward.config.REWARD_MODES``: "dense", "zero",
+    "dense+zero"); for the Reward-Zero modes ``reward_config`` (default ``RewardZeroConfig()``)
+    gets that mode (``rzjax.reward.config.config_for_mode``). The other defaults are
+    ``ExperimentConfig``'s; ``reward`` defaults to "dense", as ``ExperimentConfig.reward=None``
+    does: no reward model unless you ask for one.
     """
-    from rzjax.reward.config import RewardZeroConfig
+    from rzjax.reward.config import config_for_mode
 
-    if reward not in REWARD_MODES:
-        raise ValueError(f"reward={reward!r} is not one of {', '.join(REWARD_MODES)}")
-    rz = None
-    if reward != "dense":
-        rz = dataclasses.replace(reward_config or RewardZeroConfig(), mode=reward)
     return ExperimentConfig(
-        task=task, ppo=ppo_config(task, **ppo_overrides), reward=rz, clip=clip,
+        task=task, ppo=ppo_config(task, **ppo_overrides),
+        reward=config_for_mode(reward, reward_config), clip=clip,
         goal=tuple(goal), seed=seed, task_overrides=tuple(sorted((task_overrides or {}).items())),
         final_eval_envs=final_eval_envs, train_metrics=train_metrics, evaluate=evaluate)
 

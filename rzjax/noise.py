@@ -10,31 +10,51 @@ and what was kept, so inside ``contained()`` the ``absl``, ``asyncio``, ``orbax`
 ``sys.stderr`` or ``sys.unraisablehook`` is held (the yielded list), not printed. Output that
 C++ code writes to file descriptor 2 itself is not Python's to hold.
 
-``--debug`` / ``RZJAX_DEBUG=1`` (``rzjax.cli.debug_enabled``) turns the containment off.
+``shown()`` turns the containment off for the code it wraps (the command lines wrap
+everything in it under ``--debug``, ``rzjax.cli.run_main``); so does ``RZJAX_DEBUG=1`` in the
+environment. The library never reads the command line itself.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import io
 import logging
+import os
 import sys
 import time
 from collections.abc import Iterator
 
 NOISY_LOGGERS = ("absl", "asyncio", "orbax", "tensorstore")
 GRACE_S = 0.5  # how long a failed block keeps holding stderr for late callbacks
+DEBUG_ENV = "RZJAX_DEBUG"  # set to 1/true/yes/on: show everything (as --debug does)
 
-__all__ = ["contained"]
+__all__ = ["DEBUG_ENV", "contained", "debug_env", "shown"]
+
+_SHOWN = contextvars.ContextVar("rzjax_noise_shown", default=False)
+
+
+def debug_env() -> bool:
+    """Whether ``RZJAX_DEBUG`` asks for everything to be shown (1, true, yes or on)."""
+    return os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+@contextlib.contextmanager
+def shown(on: bool = True) -> Iterator[None]:
+    """Inside, ``contained()`` holds nothing back when ``on`` (a command line's ``--debug``)."""
+    token = _SHOWN.set(on)
+    try:
+        yield
+    finally:
+        _SHOWN.reset(token)
 
 
 @contextlib.contextmanager
 def contained() -> Iterator[list[str]]:
     """Hold orbax's logs and stray tracebacks while the block runs; yields the held lines."""
-    from rzjax.cli import debug_enabled
-
     held: list[str] = []
-    if debug_enabled():
+    if _SHOWN.get() or debug_env():
         yield held
         return
     loggers = [logging.getLogger(name) for name in NOISY_LOGGERS]

@@ -58,11 +58,12 @@ def announce(markdown: str) -> None:
         display(Markdown(markdown))
 
 
-def load_clip(small: bool, name: str = "ViT-B-32"):
-    """``name``'s real weights, or the random-weight fixture when ``small`` or none are cached;
-    says which (a loud warning for the fixture)."""
+def load_clip(small: bool, name: str | None = None):
+    """``name``'s real weights (default ``rzjax.clip.DEFAULT_MODEL``), or the random-weight
+    fixture when ``small`` or none are cached; says which (a loud warning for the fixture)."""
     from rzjax import clip as rzclip
 
+    name = name or rzclip.DEFAULT_MODEL
     try:  # cached conversion, else download + convert (docs/clip.md for offline machines)
         model = rzclip.load(rzclip.RANDOM_FIXTURE if small else name)
     except rzclip.WeightsUnavailableError as err:

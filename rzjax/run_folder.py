@@ -22,6 +22,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from rzjax import atomic, noise
@@ -65,12 +66,16 @@ PYTHON_NAMES = OptionNames(out="out_dir", resume="resume=True", overwrite="overw
 
 
 class ResumePoint(NamedTuple):
-    """Where a run starts: checkpoint path (None = from scratch), its step, rows kept."""
+    """Where a run starts: checkpoint path (None = from scratch), its step, rows kept.
 
-    checkpoint: str | None
-    step: int
-    rows: list[dict[str, float]]
-    metadata: dict[str, Any] | None  # the recorded metadata of the resumed run
+    ``prepare`` returns one for a run folder; ``rzjax.train.train(..., restore=...)`` resumes
+    from ``checkpoint`` at ``step`` (``ResumePoint(path, step)`` for a checkpoint of your own).
+    """
+
+    checkpoint: str | None = None
+    step: int = 0
+    rows: Sequence[dict[str, float]] = ()  # the metrics rows up to the checkpoint
+    metadata: dict[str, Any] | None = None  # the recorded metadata of the resumed run
     claim: Claim | None = None  # this process's claim on the folder (``rzjax.claim``)
 
 

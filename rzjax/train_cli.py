@@ -22,7 +22,7 @@ from rzjax import validate
 from rzjax.caches import configure_compilation_cache
 from rzjax.cli import one_line, run_main
 from rzjax.errors import UserError
-from rzjax.experiment import REWARD_MODES, ExperimentConfig
+from rzjax.experiment import ExperimentConfig
 from rzjax.run_folder import OptionNames
 from rzjax.train_flags import PROG, build_parser, finite_float, flag_overrides
 
@@ -33,12 +33,13 @@ __all__ = ["PROG", "build_parser", "experiment_configs", "finite_float", "main",
 FLAG_NAMES = OptionNames(out="--out", resume="--resume", overwrite="--overwrite")
 CPU_ENVS = 128  # more envs on a CPU: a note (a CPU gets no faster per env step)
 CPU_VIDEO_SIDE = 64  # larger MJX-task videos on a CPU: a note (~1 s a frame at 224 px)
+COMPARED = ("dense", "dense+zero")  # the reward modes --compare runs
 
 
 def experiment_configs(args: argparse.Namespace) -> list[ExperimentConfig]:
     """One ``ExperimentConfig`` per (reward mode, seed): ``--config``'s run (else the task's
-    defaults), the flags and ``--set`` applied; bad values raise ValueError."""
-    from rzjax.reward.config import RewardZeroConfig
+    defaults), the flags given and ``--set`` applied; bad values raise ValueError."""
+    from rzjax.reward.config import RewardZeroConfig, config_for_mode
     from rzjax.run_config import apply_overrides, experiment_from_metadata, read_metadata
 
     if args.config:
@@ -49,10 +50,14 @@ def experiment_configs(args: argparse.Namespace) -> list[ExperimentConfig]:
         mode = base.reward_mode
     else:
         base, mode = ExperimentConfig(task=args.task or ExperimentConfig.task), None
+    # This command trains Reward-Zero unless told otherwise (--help says why it differs from
+    # the API's dense default): the mode of RewardZeroConfig, whose defaults the flags edit.
     mode = args.reward or mode or RewardZeroConfig.mode
     base = base.replace(reward=base.reward or RewardZeroConfig())
     base = apply_overrides(base, flag_overrides(args))
-    changes: dict[str, Any] = {"train_metrics": not args.no_train_metrics}
+    changes: dict[str, Any] = {}
+    if args.no_train_metrics:
+        changes["train_metrics"] = False
     if args.clip is not None:
         changes["clip"] = args.clip
     if args.goal is not None:
@@ -68,9 +73,8 @@ def experiment_configs(args: argparse.Namespace) -> list[ExperimentConfig]:
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds {' '.join(map(str, seeds))} repeats a seed; "
                          "each seed is one run folder")
-    modes = ["dense", "dense+zero"] if args.compare else [mode]
-    return [base.replace(seed=seed, reward=None if m == "dense"
-                         else dataclasses.replace(base.reward, mode=m))
+    modes = COMPARED if args.compare else (mode,)
+    return [base.replace(seed=seed, reward=config_for_mode(m, base.reward))
             for m in modes for seed in seeds]
 
 
@@ -105,41 +109,32 @@ def weights_message(e) -> str:
             f"\"Offline machines\") and copy the folder to {e.target}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Parse flags, train every requested run; the exit code (2: bad flags or missing CLIP
-    weights, 1: another user error, in one line; ``--debug``: traceback). Ctrl-C ends in one
-    line naming the last checkpoint."""
-    progress: dict = {"checkpointer": None}
+class LastCheckpoint:
+    """What Ctrl-C reports: the newest checkpoint of the run in progress (``checkpointer``)."""
 
-    def last_checkpoint() -> str:
-        ck = progress["checkpointer"]
+    def __init__(self):
+        self.checkpointer = None  # the Checkpointer of the run training now
+
+    def __call__(self) -> str:
+        ck = self.checkpointer
         if ck is None or ck.last is None:
             return "no checkpoint was written by this run"
         return f"last checkpoint {ck.last} (continue with --resume)"
 
-    return run_main(lambda a: _run(a, progress), argv, on_interrupt=last_checkpoint)
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse flags, train every requested run; the exit code (2: bad flags or missing CLIP
+    weights, 1: another user error, in one line; ``--debug``: traceback). Ctrl-C ends in one
+    line naming the last checkpoint."""
+    last = LastCheckpoint()
+    return run_main(lambda a: _run(a, last), argv, on_interrupt=last)
 
 
-def _run(argv, progress) -> int:
+def _run(argv, last: LastCheckpoint) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for flag, value, low in (("--video-every", args.video_every, 0),
-                             ("--video-episodes", args.video_episodes, 1),
-                             ("--video-size", args.video_size, 8)):
-        if value is not None and value < low:
-            parser.error(f"{flag} {value} must be >= {low}")
     try:
-        configs = experiment_configs(args)
-        for flag, folder in (("--out", args.out), ("--compilation-cache", args.compilation_cache)):
-            if folder:
-                validate.writable_folder(folder, flag)
-        import jax
-
-        if args.distributed:
-            jax.distributed.initialize()
-        configure_compilation_cache(args.compilation_cache)
-        for c in configs:
-            c.ppo.validate(jax.device_count())
+        configs = _checked_configs(args)
     except (ValueError, UserError) as e:
         parser.error(one_line(e))
     from rzjax import clip as rzclip
@@ -151,19 +146,37 @@ def _run(argv, progress) -> int:
         except rzclip.WeightsUnavailableError as e:
             print(weights_message(e), file=sys.stderr)
             return 2
-    return _train_all(args, configs, clip, progress)
+    return _train_all(args, configs, clip, last)
 
 
-def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
+def _checked_configs(args) -> list[ExperimentConfig]:
+    """The run configs, every flag and folder checked and JAX started, before anything is
+    built; ValueError or UserError for bad usage."""
+    for flag, value, low in (("--video-every", args.video_every, 0),
+                             ("--video-episodes", args.video_episodes, 1),
+                             ("--video-size", args.video_size, 8)):
+        if value is not None and value < low:
+            raise ValueError(f"{flag} {value} must be >= {low}")
+    configs = experiment_configs(args)
+    for flag, folder in (("--out", args.out), ("--compilation-cache", args.compilation_cache)):
+        if folder:
+            validate.writable_folder(folder, flag)
     import jax
-    from tqdm import tqdm
 
-    from rzjax import callbacks as cbs
+    if args.distributed:
+        jax.distributed.initialize()
+    configure_compilation_cache(args.compilation_cache)
+    for c in configs:
+        c.ppo.validate(jax.device_count())
+    return configs
+
+
+def _train_all(args, configs: list[ExperimentConfig], clip, last: LastCheckpoint) -> int:
+    import jax
+
     from rzjax import clip as rzclip
-    from rzjax import run_folder
     from rzjax import train as tr
-    from rzjax.reward.config import describe
-    from rzjax.video_callback import VideoRecorder
+    from rzjax.reward.config import REWARD_MODES, describe
 
     first = configs[0]
     out = args.out or f"runs/{first.task}"
@@ -182,56 +195,14 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
               f"gets no faster per env step with more envs; use a GPU, or try --num-envs 8 "
               f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
     env = tr.make_env(first)
-    starts = []
-    lead = jax.process_index() == 0  # multi-host: process 0 alone owns the run folders
-    for config in configs:  # every folder is checked before any training starts
-        folder = run_dir(out, config)
-        meta = cbs.run_metadata(config, env, describe(config.reward, clip_label))
-        if lead:
-            start = run_folder.prepare(folder, meta, resume=args.resume,
-                                       overwrite=args.overwrite, names=FLAG_NAMES)
-        else:  # read-only: the same checkpoint process 0 resumes from (a shared --out)
-            ckpt = run_folder.newest_good_checkpoint(os.path.join(folder, "checkpoints"),
-                                                     log=lambda m: None) if args.resume \
-                else (None, 0)
-            start = run_folder.ResumePoint(*ckpt, [], None)
-        starts.append((folder, start))
-    for note in dict.fromkeys(c.ppo.rounding_note(s.step) for c, (_, s) in zip(configs, starts,
-                                                                                 strict=True)):
-        if note:  # e.g. --steps 40 with 3 evaluations of 40-step epochs: 80 steps
-            print(f"note: {note}", file=sys.stderr)
-    for folder, _ in starts:
-        print(f"run folder: {os.path.abspath(folder)}")
+    starts = _prepare_folders(args, out, configs, env, clip_label)
     print(f"watch it: tensorboard --logdir {out}")
-    video_size = args.video_size
-    clip_run = next((c for c in configs if c.uses_clip), None)
-    if video_size is None and clip is not None and clip_run is not None:  # what CLIP sees
-        video_size = clip_run.reward.resolution or clip.config.image_size
-    from rzjax.videos import frame_settings
-
-    side = frame_settings(first.reward, video_size)[0]
-    if (jax.default_backend() == "cpu" and first.task != "point_mass" and not args.no_video
-            and side > CPU_VIDEO_SIDE):
-        print(f"note: the end-of-run video renders {args.video_episodes} episodes at {side} px: "
-              f"minutes on a CPU (docs/training.md); --video-size 64 or --no-video for less",
-              file=sys.stderr)
+    video_size = _video_size(args, configs, clip)
+    lead = jax.process_index() == 0
     results: dict[str, list] = {m: [] for m in modes_run}
     for config, (folder, start) in zip(configs, starts, strict=True):
-        ckpt = cbs.Checkpointer(os.path.join(folder, "checkpoints"))
-        progress["checkpointer"] = ckpt
-        callbacks = [cbs.RunFolder(folder, start), ckpt, cbs.CompileTime(log=tqdm.write)]
-        if not args.no_video:
-            callbacks.append(VideoRecorder(folder, every=args.video_every,
-                                           episodes=args.video_episodes, size=video_size,
-                                           seed=config.seed))
-        if args.wandb:
-            from rzjax.wandb_logger import WandbLogger
-
-            callbacks.append(WandbLogger(project=args.wandb_project, mode=args.wandb_mode,
-                                         run_dir=folder))
-        callbacks.append(cbs.EvalLines() if args.no_progress else cbs.ProgressBar())
-        res = tr.train(config, callbacks, env=env, clip_model=clip,
-                       restore=(start.checkpoint, start.step))
+        callbacks = _callbacks(args, config, folder, start, video_size, last)
+        res = tr.train(config, callbacks, env=env, clip_model=clip, restore=start)
         results[config.reward_mode].append(res)
         trained = int(res.metrics[-1]["step"]) if res.metrics else start.step
         if trained != config.ppo.num_timesteps:  # the step Brax itself reported last
@@ -244,6 +215,80 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     if len(configs) > 1 and lead:
         _compare(out, first.task, modes_run, labels, results)
     return 0
+
+
+def _prepare_folders(args, out: str, configs: list[ExperimentConfig], env, clip_label):
+    """(run folder, ``ResumePoint``) of every run, each folder checked before any trains."""
+    import jax
+
+    from rzjax import callbacks as cbs
+    from rzjax import run_folder
+    from rzjax.reward.config import describe
+
+    starts = []
+    lead = jax.process_index() == 0  # multi-host: process 0 alone owns the run folders
+    for config in configs:
+        folder = run_dir(out, config)
+        meta = cbs.run_metadata(config, env, describe(config.reward, clip_label))
+        if lead:
+            start = run_folder.prepare(folder, meta, resume=args.resume,
+                                       overwrite=args.overwrite, names=FLAG_NAMES)
+        else:  # read-only: the same checkpoint process 0 resumes from (a shared --out)
+            ckpt = run_folder.newest_good_checkpoint(os.path.join(folder, "checkpoints"),
+                                                     log=lambda m: None) if args.resume \
+                else (None, 0)
+            start = run_folder.ResumePoint(*ckpt)
+        starts.append((folder, start))
+    for note in dict.fromkeys(c.ppo.rounding_note(s.step) for c, (_, s) in zip(configs, starts,
+                                                                                 strict=True)):
+        if note:  # e.g. --steps 40 with 3 evaluations of 40-step epochs: 80 steps
+            print(f"note: {note}", file=sys.stderr)
+    for folder, _ in starts:
+        print(f"run folder: {os.path.abspath(folder)}")
+    return starts
+
+
+def _video_size(args, configs: list[ExperimentConfig], clip) -> int | None:
+    """``--video-size``, else the frame size CLIP sees; a note when filming is slow here."""
+    import jax
+
+    from rzjax.videos import frame_settings
+
+    first, size = configs[0], args.video_size
+    clip_run = next((c for c in configs if c.uses_clip), None)
+    if size is None and clip is not None and clip_run is not None:  # what CLIP sees
+        size = clip_run.reward.resolution or clip.config.image_size
+    side = frame_settings(first.reward, size)[0]
+    if (jax.default_backend() == "cpu" and first.task != "point_mass" and not args.no_video
+            and side > CPU_VIDEO_SIDE):
+        print(f"note: the end-of-run video renders {args.video_episodes} episodes at {side} px: "
+              f"minutes on a CPU (docs/training.md); --video-size 64 or --no-video for less",
+              file=sys.stderr)
+    return size
+
+
+def _callbacks(args, config: ExperimentConfig, folder: str, start, video_size,
+               last: LastCheckpoint) -> list:
+    """The callbacks of one run: its folder, checkpoints, compile time, videos, W&B, progress."""
+    from tqdm import tqdm
+
+    from rzjax import callbacks as cbs
+    from rzjax.video_callback import VideoRecorder
+
+    ckpt = cbs.Checkpointer(os.path.join(folder, "checkpoints"))
+    last.checkpointer = ckpt
+    callbacks = [cbs.RunFolder(folder, start), ckpt, cbs.CompileTime(log=tqdm.write)]
+    if not args.no_video:
+        callbacks.append(VideoRecorder(folder, every=args.video_every,
+                                       episodes=args.video_episodes, size=video_size,
+                                       seed=config.seed))
+    if args.wandb:
+        from rzjax.wandb_logger import WandbLogger
+
+        callbacks.append(WandbLogger(project=args.wandb_project, mode=args.wandb_mode,
+                                     run_dir=folder))
+    callbacks.append(cbs.EvalLines() if args.no_progress else cbs.ProgressBar())
+    return callbacks
 
 
 def _compare(out: str, task: str, modes_run, labels, results) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 from rzjax.cli import OneLineParser
 from rzjax.clip.config import model_names
-from rzjax.experiment import REWARD_MODES, ExperimentConfig
+from rzjax.experiment import ExperimentConfig
 from rzjax.overrides import SCOPES, parse_overrides
 from rzjax.ppo_config import PPOConfig
 from rzjax.registry import names as env_names
@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
         CLIP_DTYPES,
         POTENTIALS,
         R_BASES,
+        REWARD_MODES,
         TAU_MODES,
         RewardZeroConfig,
     )
@@ -139,8 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
                "Brax, CleanRL and ManiSkill use).")
     _add(p, "--task", choices=env_names(), default_text=ExperimentConfig.task,
          help="task (point_mass is a toy test fixture)")
-    _add(p, "--reward", choices=REWARD_MODES, default_text=RewardZeroConfig.mode,
-         help="dense (the task's reward), zero (Reward-Zero alone) or dense+zero")
+    _add(p, "--reward", choices=REWARD_MODES,
+         default_text=f"{RewardZeroConfig.mode} (RewardZeroConfig.mode); with --config the "
+                      "recorded run's",
+         help="dense (the task's reward alone), zero (Reward-Zero alone) or dense+zero. The "
+              "Python API defaults to dense (ExperimentConfig.reward=None: no reward model "
+              "unless one is passed); this command, made to train the method, to Reward-Zero")
     p.add_argument("--compare", action="store_true",
                    help="run dense and dense+zero over --seeds and plot both (mean +- std)")
     _add(p, "--seeds", type=int, nargs="+", default_text=ExperimentConfig.seed,

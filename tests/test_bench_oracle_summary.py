@@ -44,3 +44,23 @@ def test_impl_flag_lists_distinct_known_backends():
     for bad in ("mjx", "jax,jax", "", ",", "jax,Warp"):
         with pytest.raises(ValueError, match=r"^--impl .*: expected distinct names from jax, warp"):
             parse_impls(bad)
+
+
+@pytest.mark.parametrize("script", ["oracle_success", "env_throughput"])
+def test_both_benchmarks_parse_impl_through_the_shared_flag(script, monkeypatch, capsys):
+    """One --impl flag (benchutil.add_impl_flag) in every benchmark that takes it: parsed into
+    a list at the door, a bad list one usage line (exit 2)."""
+    import importlib
+
+    module = importlib.import_module(script)
+    monkeypatch.setattr(sys, "argv", [script, "--impl", " jax, warp "])
+    assert module._parse().impl == ["jax", "warp"]
+    monkeypatch.setattr(sys, "argv", [script])
+    assert module._parse().impl == ["jax"]
+    monkeypatch.setattr(sys, "argv", [script, "--impl", "jax,jax"])
+    with pytest.raises(SystemExit) as e:
+        module._parse()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2
+    assert err[-1].endswith("argument --impl: 'jax,jax': expected distinct names from jax, warp, "
+                            "comma-separated"), err

@@ -197,3 +197,97 @@ def test_offline_weights_fail_fast_in_three_lines(tmp_path, monkeypatch, capsys)
 def test_finite_float_refuses_nan():
     with pytest.raises(argparse.ArgumentTypeError):
         train_cli.finite_float("nan")
+
+
+def _action(parser, flag):
+    return next(a for a in parser._actions if flag in a.option_strings)
+
+
+def test_choices_are_the_config_tuples():
+    """Every choice list is the config's own tuple, so a new potential or kernel reaches the
+    flag (caption included) with no second list to edit."""
+    from rzjax.clip.config import ATTENTION_IMPLS, model_names
+    from rzjax.reward import config as rc
+
+    parser = train_cli.build_parser()
+    for flag, choices in (("--potential", rc.POTENTIALS), ("--reward", rc.REWARD_MODES),
+                          ("--tau-mode", rc.TAU_MODES), ("--r-base", rc.R_BASES),
+                          ("--clip-dtype", rc.CLIP_DTYPES), ("--clip-attention", ATTENTION_IMPLS)):
+        assert _action(parser, flag).choices is choices, flag
+    assert "caption" in _action(parser, "--potential").choices
+    assert tuple(_action(parser, "--clip").choices) == model_names()
+    assert rc.CLIP_ATTENTION is ATTENTION_IMPLS
+    assert rc.REWARD_MODES == ("dense", *rc.SHAPING_MODES)
+
+
+def test_reward_modes_translate_one_way_both_directions():
+    from rzjax.experiment import experiment
+    from rzjax.reward.config import REWARD_MODES, config_for_mode, mode_of
+
+    base = RewardZeroConfig(potential="oracle", beta=0.3)
+    for mode in REWARD_MODES:
+        assert mode_of(config_for_mode(mode)) == mode
+        assert experiment("point_mass", mode, reward_config=base).reward_mode == mode
+        (c,) = _configs(["--task", "point_mass", "--reward", mode, "--potential", "oracle",
+                         "--beta", "0.3"])
+        assert c.reward == config_for_mode(mode, base)
+    assert config_for_mode("dense", base) is None
+    with pytest.raises(ValueError, match="reward='dense_zero' is not one of dense, zero"):
+        config_for_mode("dense_zero")
+    assert [c.reward_mode for c in _configs(["--task", "point_mass", "--compare"])] == [
+        "dense", "dense+zero"]
+
+
+def test_a_changed_config_default_reaches_the_command_line(monkeypatch, capsys):
+    """No flag repeats a RewardZeroConfig default: change one in the dataclass and the flags
+    left out, the reward mode and --help all follow."""
+    from rzjax.reward import config as rc
+
+    @dataclasses.dataclass(frozen=True)
+    class Changed(RewardZeroConfig):
+        alpha: float = 0.3
+        interval: int = 7
+        mode: str = "zero"
+
+    monkeypatch.setattr(rc, "RewardZeroConfig", Changed)
+    (c,) = _configs(["--task", "point_mass"])
+    assert (c.reward.alpha, c.reward.interval, c.reward_mode) == (0.3, 7, "zero")
+    (c,) = _configs(["--task", "point_mass", "--alpha", "0.5"])  # a flag given overrides
+    assert (c.reward.alpha, c.reward.interval) == (0.5, 7)
+    with pytest.raises(SystemExit):
+        train_cli.build_parser().parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "CLIP-direct goal weight (default: 0.3)" in text
+    assert "(default: zero (RewardZeroConfig.mode)" in text
+
+
+def test_help_says_why_the_command_line_trains_reward_zero_by_default(capsys):
+    from rzjax.experiment import experiment
+
+    with pytest.raises(SystemExit):
+        train_cli.build_parser().parse_args(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "The Python API defaults to dense (ExperimentConfig.reward=None" in text
+    assert f"(default: {RewardZeroConfig.mode} (RewardZeroConfig.mode)" in text
+    assert ExperimentConfig().reward is None and experiment("point_mass").reward is None
+    (c,) = _configs(["--task", "point_mass"])
+    assert c.reward_mode == RewardZeroConfig.mode == "dense+zero"
+
+
+def test_switches_left_out_keep_the_config_values():
+    (c,) = _configs(["--task", "point_mass"])
+    assert c.train_metrics is ExperimentConfig.train_metrics
+    assert c.reward.shadows is RewardZeroConfig.shadows
+    (c,) = _configs(["--task", "point_mass", "--no-train-metrics", "--no-shadows"])
+    assert c.train_metrics is False and c.reward.shadows is False
+
+
+def test_the_clip_default_is_written_once():
+    from rzjax import clip
+    from rzjax.clip.config import DEFAULT_MODEL, get_config, model_names
+
+    assert DEFAULT_MODEL in model_names()
+    assert ExperimentConfig.clip == DEFAULT_MODEL == get_config().name
+    import inspect
+
+    assert inspect.signature(clip.load).parameters["name"].default == DEFAULT_MODEL

@@ -259,3 +259,29 @@ def test_tmpfs_helper_leaves_nothing_behind(tmp_path):
         pytest.skip("cannot mount a tmpfs here")
     assert res.returncode == 0 and os.listdir(folder) == []
     shutil.rmtree(folder)
+
+
+# --- the library's noise switch comes from the caller, never from sys.argv -------------------
+
+def test_noise_switch_is_passed_by_the_command_line_not_read_from_argv(monkeypatch, capsys):
+    from rzjax import noise
+    from rzjax.cli import run_main
+
+    monkeypatch.delenv("RZJAX_DEBUG", raising=False)
+    monkeypatch.setattr(sys, "argv", ["my_script.py", "--debug"])  # a user's own script's flag
+    with noise.contained() as held:
+        print("an orbax page", file=sys.stderr)
+    assert held == ["an orbax page"] and capsys.readouterr().err == ""
+    with noise.shown(), noise.contained() as held:
+        print("shown", file=sys.stderr)
+    assert held == [] and capsys.readouterr().err == "shown\n"
+
+    def main(argv):
+        with noise.contained() as held:
+            print("page", file=sys.stderr)
+        return len(held)
+
+    assert run_main(main, ["--debug"]) == 0  # the CLI's --debug: nothing held
+    assert run_main(main, []) == 1
+    monkeypatch.setenv("RZJAX_DEBUG", "1")
+    assert run_main(main, []) == 0

@@ -8,22 +8,24 @@ from rzjax.reward import RewardZeroConfig
 from rzjax.reward.potentials import clip_direct_potential, ensemble_embedding, vlmrm_potential
 from rzjax.reward.shaping import activation, combine_rewards, completion_reward, is_invocation_step
 
+HAND = dict(beta=0.1, tau=0.7, k=10.0)  # what the expected numbers below are worked out for
+
 
 def test_completion_reward_difference_mode():
-    r, act = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="difference")
+    r, act = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="difference", **HAND)
     # sigma(10 * 0.1) = 0.7310586; R = 0.2 + 0.1 * 0.7310586 * 1.2
     np.testing.assert_allclose(act, [0.7310586], rtol=1e-6)
     np.testing.assert_allclose(r, [0.28772703], rtol=1e-6)
 
 
 def test_completion_reward_potential_mode():
-    r, _ = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="potential")
+    r, _ = completion_reward(jnp.array([0.8]), jnp.array([0.6]), r_base="potential", **HAND)
     np.testing.assert_allclose(r, [0.88772703], rtol=1e-6)
 
 
 def test_progress_term_is_clipped_at_zero():
     # Phi fell: max(0, dPhi) = 0, so the bonus is beta * sigma(10 * (0.5 - 0.7)) * 1.
-    r, act = completion_reward(jnp.array([0.5]), jnp.array([0.9]), r_base="difference")
+    r, act = completion_reward(jnp.array([0.5]), jnp.array([0.9]), r_base="difference", **HAND)
     np.testing.assert_allclose(act, [0.11920292], rtol=1e-6)
     np.testing.assert_allclose(r, [-0.4 + 0.1 * 0.11920292], rtol=1e-6)
 
@@ -36,17 +38,34 @@ def test_custom_beta_tau_k():
 
 def test_activation_matches_sigmoid():
     phi = jnp.linspace(-1, 1, 7)
-    np.testing.assert_allclose(activation(phi), 1 / (1 + np.exp(-10 * (np.asarray(phi) - 0.7))),
-                               rtol=1e-6)
+    want = 1 / (1 + np.exp(-10 * (np.asarray(phi) - 0.7)))
+    np.testing.assert_allclose(activation(phi, 0.7, 10.0), want, rtol=1e-6)
 
 
 def test_combine_modes():
-    np.testing.assert_allclose(combine_rewards(jnp.array([1.0]), jnp.array([0.5]), weight=2.0),
-                               [2.0])
-    np.testing.assert_allclose(combine_rewards(jnp.array([1.0]), jnp.array([0.5]), mode="zero"),
-                               [0.5])
-    with pytest.raises(ValueError, match="mode"):
-        combine_rewards(1.0, 1.0, mode="bogus")
+    one, half = jnp.array([1.0]), jnp.array([0.5])
+    np.testing.assert_allclose(combine_rewards(one, half, mode="dense+zero", weight=2.0), [2.0])
+    np.testing.assert_allclose(combine_rewards(one, half, mode="zero", weight=2.0), [0.5])
+    with pytest.raises(ValueError, match="mode='bogus'; valid: zero, dense\\+zero"):
+        combine_rewards(1.0, 1.0, mode="bogus", weight=1.0)
+
+
+def test_pure_functions_take_every_setting_from_the_config():
+    """Reward-Zero's defaults live in RewardZeroConfig alone: no shaping or potential function
+    carries a default of its own for a config field (a caller passes the config's value)."""
+    import inspect
+
+    from rzjax.reward import potentials, shaping
+
+    fields = set(RewardZeroConfig.__dataclass_fields__) | {"span"}
+    funcs = [shaping.activation, shaping.threshold, shaping.completion_reward,
+             shaping.combine_rewards, potentials.clip_direct_potential,
+             potentials.vlmrm_potential]
+    for fn in funcs:
+        params = inspect.signature(fn).parameters.values()
+        assert {p.name for p in params} & fields, fn.__name__  # it takes a config value
+        for p in params:
+            assert p.default is inspect.Parameter.empty, f"{fn.__name__}({p.name}={p.default})"
 
 
 def test_invocation_steps():
@@ -101,7 +120,7 @@ def test_clip_attention_reaches_the_embedder():
     from rzjax.reward.config import CLIP_ATTENTION
     from rzjax.reward.embedder import as_embedder
 
-    assert CLIP_ATTENTION == ATTENTION_IMPLS
+    assert CLIP_ATTENTION is ATTENTION_IMPLS  # one tuple, written in rzjax.clip.config
     loaded = rzclip.tiny_random(0)
     frames = (np.arange(2 * 32 * 32 * 3) % 251).reshape(2, 32, 32, 3).astype(np.uint8)
     ref = as_embedder(loaded, jnp.float32, "xla").embed_images(frames)

@@ -80,10 +80,13 @@ def test_s0_and_potential_restart_at_auto_reset(toy, rollout):
                                atol=1e-6)
     # Step 4 is the first step of the new episode: Phi_{t-1} is Phi(s0), not Phi of step 3.
     phi4 = s4.metrics["potential"]
-    expected, _ = completion_reward(phi4, states[0].metrics["potential"])
+    c = RewardZeroConfig()  # the wrapper's settings: the config's defaults
+    shaping = dict(r_base=c.r_base, beta=c.beta, tau=c.tau, k=c.k)
+    expected, _ = completion_reward(phi4, states[0].metrics["potential"], **shaping)
     np.testing.assert_allclose(s4.metrics["reward/zero"], expected, rtol=1e-5, atol=1e-6)
     # Mid-episode steps use the previous step's potential.
-    expected2, _ = completion_reward(states[2].metrics["potential"], states[1].metrics["potential"])
+    expected2, _ = completion_reward(states[2].metrics["potential"], states[1].metrics["potential"],
+                                     **shaping)
     np.testing.assert_allclose(states[2].metrics["reward/zero"], expected2, rtol=1e-5, atol=1e-6)
     # The reward PPO sees is r_env + w * R.
     np.testing.assert_allclose(s4.reward, s4.metrics["reward/env"] + s4.metrics["reward/zero"],

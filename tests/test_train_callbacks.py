@@ -146,8 +146,9 @@ def test_epoch_row_keeps_the_newest_episode_metrics_when_no_episode_ended():
 
     from rzjax.train import _EvalSchedule
 
-    schedule = _EvalSchedule(SimpleNamespace(seed=0), env=None, episode_length=50, callbacks=[],
-                             run=SimpleNamespace(start_step=0, restore=None))
+    run = SimpleNamespace(config=SimpleNamespace(seed=0), env=None, episode_length=50,
+                          start_step=0, restore=None)
+    schedule = _EvalSchedule(run, callbacks=[])
     schedule.progress_fn(100, {"episode/sps": 5.0, "episode/potential/mean": 0.25,
                                "episode/sum_reward": 3.0})
     schedule.progress_fn(200, {"episode/sps": 7.0})  # no episode ended in this window

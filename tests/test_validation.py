@@ -190,6 +190,13 @@ SMALL = ["--task", "point_mass", "--reward", "dense", "--num-envs", "8", "--num-
          "4", "--unroll-length", "5", "--num-evals", "3", "--no-progress"]
 
 
+def _with_a_file(tmp_path, argv: list[str], expected: str) -> tuple[list[str], str]:
+    """``argv`` and the expected message with ``{file}`` replaced by a file made in tmp_path."""
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    return [a.replace("{file}", str(afile)) for a in argv], expected.replace("{file}", str(afile))
+
+
 @pytest.mark.parametrize("flags, names", [
     (["--learning-rate", "-1"], "PPOConfig.learning_rate=-1.0"),
     (["--discounting", "1.5"], "PPOConfig.discounting=1.5"),
@@ -204,15 +211,13 @@ SMALL = ["--task", "point_mass", "--reward", "dense", "--num-envs", "8", "--num-
     (["--compilation-cache", "{file}"], "--compilation-cache {file} is a file"),
 ])
 def test_train_cli_bad_values_exit_2_in_one_line_before_writing(flags, names, tmp_path, capsys):
-    afile = tmp_path / "afile"
-    afile.write_text("")
-    flags = [f.replace("{file}", str(afile)) for f in flags]
+    flags, names = _with_a_file(tmp_path, flags, names)
     out = tmp_path / "out"
     argv = SMALL + (["--out", str(out)] if "--out" not in flags else []) + flags
     with pytest.raises(SystemExit) as e:
         train_cli.main(argv)
     err = capsys.readouterr().err
-    assert e.value.code == 2 and names.replace("{file}", str(afile)) in err, err
+    assert e.value.code == 2 and names in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()  # nothing written
 
@@ -227,10 +232,8 @@ def test_train_cli_bad_values_exit_2_in_one_line_before_writing(flags, names, tm
     (["--compilation-cache", "{file}"], "--compilation-cache {file} is a file"),
 ])
 def test_completion_cli_refuses_bad_inputs_at_once(argv, names, tmp_path, capsys):
-    afile = tmp_path / "afile"
-    afile.write_text("")
-    argv = [a.replace("{file}", str(afile)) for a in argv]
+    argv, names = _with_a_file(tmp_path, argv, names)
     code = completion_cli.main(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1, err
-    assert names.replace("{file}", str(afile)) in err[0], err
+    assert names in err[0], err

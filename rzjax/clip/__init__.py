@@ -3,6 +3,7 @@
 from rzjax.clip import checks
 from rzjax.clip.checkpoint import CheckpointError
 from rzjax.clip.config import (
+    DEFAULT_MODEL,
     RANDOM_FIXTURE,
     RANDOM_FIXTURE_LABEL,
     CLIPConfig,
@@ -34,9 +35,9 @@ from rzjax.clip.preprocess import preprocess
 from rzjax.clip.tokenizer import Tokenizer
 
 __all__ = [
-    "RANDOM_FIXTURE", "RANDOM_FIXTURE_LABEL", "CLIPConfig", "CheckpointError", "LoadedCLIP",
-    "Tokenizer", "WeightsUnavailableError", "cache_root", "checks", "config_names", "describe",
-    "embed_frames", "encode_image", "encode_text", "get_config", "has_random_weights",
+    "DEFAULT_MODEL", "RANDOM_FIXTURE", "RANDOM_FIXTURE_LABEL", "CLIPConfig", "CheckpointError",
+    "LoadedCLIP", "Tokenizer", "WeightsUnavailableError", "cache_root", "checks", "config_names",
+    "describe", "embed_frames", "encode_image", "encode_text", "get_config", "has_random_weights",
     "image_flops", "init_params", "load", "load_dir", "logits", "model_names", "num_params",
     "preprocess", "text_flops", "tiny_random",
 ]

@@ -7,12 +7,17 @@ from typing import Any, NamedTuple
 
 from rzjax import validate
 
+# The model rzjax scores frames with unless told otherwise: ViT-B/32, the paper's CLIP.
+DEFAULT_MODEL = "ViT-B-32"
 RANDOM_FIXTURE = "tiny-random"  # the random-weight test fixture's model name
 RANDOM_FIXTURE_LABEL = f"{RANDOM_FIXTURE} (RANDOM WEIGHTS, test fixture, not CLIP)"
 ACTIVATIONS = ("quick_gelu", "gelu")
 # Longest sequence of the fused Pallas attention kernel: it keeps a [T_pad, T_pad] fp32 score
 # tile on chip, which beyond 256 tokens does not fit (rzjax.clip.pallas_attention).
 PALLAS_MAX_SEQ = 256
+# The attention kernels of ``rzjax.clip.layers.attention`` ("auto" picks one per device and
+# dtype); ``RewardZeroConfig.clip_attention`` and the CLIs' --clip-attention choose from these.
+ATTENTION_IMPLS = ("auto", "xla", "cudnn", "pallas")
 
 # OpenAI preprocessing constants (openai/CLIP clip/clip.py `_transform`).
 CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
@@ -127,7 +132,7 @@ def config_names() -> tuple[str, ...]:
     return tuple(_CONFIGS)
 
 
-def get_config(name: str = "ViT-B-32", **overrides) -> CLIPConfig:
+def get_config(name: str = DEFAULT_MODEL, **overrides) -> CLIPConfig:
     """Config by name ("ViT-B-32", "ViT-B-16", "ViT-L-14", "tiny"); fields overridable."""
     if name not in _CONFIGS:
         raise ValueError(f"unknown CLIP model {name!r}; valid names: {list(_CONFIGS)}")

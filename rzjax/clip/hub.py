@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 
 from rzjax import caches
-from rzjax.clip.config import RANDOM_FIXTURE, CLIPConfig, model
+from rzjax.clip.config import DEFAULT_MODEL, RANDOM_FIXTURE, CLIPConfig, model
 from rzjax.clip.io import WEIGHT_FILES, MissingTokenizerWarning, is_converted, load_converted
 from rzjax.clip.tokenizer import Tokenizer, find_bpe_gz
 from rzjax.errors import UserError
@@ -62,7 +62,7 @@ def load_dir(directory: str) -> LoadedCLIP:
                       Tokenizer.from_dir(directory, config.context_length))
 
 
-def load(name: str = "ViT-B-32", *, cache_dir: str | None = None, repo_id: str | None = None,
+def load(name: str = DEFAULT_MODEL, *, cache_dir: str | None = None, repo_id: str | None = None,
          filename: str | None = None, revision: str | None = None) -> LoadedCLIP:
     """(params, config, tokenizer) for a CLIP model: cached conversion, else download + convert.
 

@@ -8,9 +8,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from rzjax.clip.config import PALLAS_MAX_SEQ
-
-ATTENTION_IMPLS = ("auto", "xla", "cudnn", "pallas")
+from rzjax.clip.config import ATTENTION_IMPLS, PALLAS_MAX_SEQ
 
 
 def precision_for(dtype) -> lax.Precision:

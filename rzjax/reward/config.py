@@ -5,13 +5,17 @@ from __future__ import annotations
 import dataclasses
 
 from rzjax import validate
+from rzjax.clip.config import ATTENTION_IMPLS as CLIP_ATTENTION
 
 POTENTIALS = ("clip_direct", "vlmrm", "caption", "oracle")
 R_BASES = ("difference", "potential")
-SHAPING_MODES = ("dense+zero", "zero")  # how R joins the env reward
+SHAPING_MODES = ("zero", "dense+zero")  # how R joins the env reward (RewardZeroConfig.mode)
+# A run's reward mode: "dense" (no Reward-Zero: ExperimentConfig.reward is None) or a shaping
+# mode (ExperimentConfig.reward.mode); config_for_mode and mode_of translate, both ways.
+DENSE = "dense"
+REWARD_MODES = (DENSE, *SHAPING_MODES)
 TAU_MODES = ("absolute", "relative")  # the scale tau and k are read on (shaping.threshold)
 CLIP_DTYPES = ("auto", "float32", "bfloat16")
-CLIP_ATTENTION = ("auto", "xla", "cudnn", "pallas")  # = rzjax.clip.layers.ATTENTION_IMPLS
 # Largest reward frame side. CLIP resizes every frame to its input size (224 px), and each env
 # renders one frame per reward step, so bigger frames only cost memory (a huge side runs out of
 # it, after a long compile); refusing them in the config fails before anything is built.
@@ -127,6 +131,21 @@ RULES = {
     "clip_attention": validate.one_of(CLIP_ATTENTION),
     "chunk_size": validate.at_least(1),
 }
+
+def config_for_mode(mode: str, base: RewardZeroConfig | None = None) -> RewardZeroConfig | None:
+    """The ``ExperimentConfig.reward`` of reward mode ``mode``: None for "dense", else ``base``
+    (default ``RewardZeroConfig()``) with that mode; another mode raises ValueError."""
+    if mode not in REWARD_MODES:
+        raise ValueError(f"reward={mode!r} is not one of {', '.join(REWARD_MODES)}")
+    if mode == DENSE:
+        return None
+    return dataclasses.replace(base or RewardZeroConfig(), mode=mode)
+
+
+def mode_of(config: RewardZeroConfig | None) -> str:
+    """The reward mode of an ``ExperimentConfig.reward``: "dense" for None, else its mode."""
+    return DENSE if config is None else config.mode
+
 
 DENSE_LABEL = "none (dense reward)"
 ORACLE_LABEL = "oracle progress (ground truth, not CLIP)"

@@ -2,7 +2,7 @@
 
 All functions take a batch of image (or caption) embeddings ``[B, D]`` and return ``float32[B]``.
 Inputs are re-normalised defensively, so bf16 round-off of the encoder never leaks into the
-cosines.
+cosines. Weights (``alpha``) have no default here: they come from ``RewardZeroConfig``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def ensemble_embedding(text_embs: jnp.ndarray) -> jnp.ndarray:
 
 
 def clip_direct_potential(
-    image_emb: jnp.ndarray, goal_emb: jnp.ndarray, s0_emb: jnp.ndarray, alpha: float = 0.7
+    image_emb: jnp.ndarray, goal_emb: jnp.ndarray, s0_emb: jnp.ndarray, alpha: float
 ) -> jnp.ndarray:
     """Phi = alpha*cos(f_I(s), f_T(g)) - (1-alpha)*cos(f_I(s), f_I(s0)) (Reward-Zero eq. 6)."""
     return alpha * cosine(image_emb, goal_emb) - (1.0 - alpha) * cosine(image_emb, s0_emb)
@@ -38,7 +38,7 @@ def vlmrm_potential(
     image_emb: jnp.ndarray,
     goal_embs: jnp.ndarray,
     baseline_embs: jnp.ndarray,
-    alpha: float = 0.5,
+    alpha: float,
 ) -> jnp.ndarray:
     """VLM-RM goal-baseline projection: R = 1 - 0.5*||(x - g) P||^2.
 

@@ -10,7 +10,7 @@ Evaluation stays on the env's own reward: Brax's ``ppo.train`` wraps its eval en
 ``UnshapedEval``, and ``wrap_env_fn`` gives a marked env Brax's plain stack (no rendering, no
 CLIP, the env's reward) while shaping every other env::
 
-    rz = RewardZero.create(env, clip=rzjax.clip.load("ViT-B-32"))
+    rz = RewardZero.create(env, clip=rzjax.clip.load())  # ViT-B/32, rzjax.clip.DEFAULT_MODEL
     ppo.train(env, **rz.ppo_kwargs(env), num_timesteps=..., episode_length=...)
 """
 

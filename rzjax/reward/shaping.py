@@ -1,12 +1,18 @@
-"""Reward-Zero shaping: progress-aware activation and the completion-sense reward."""
+"""Reward-Zero shaping: progress-aware activation and the completion-sense reward.
+
+Pure functions of arrays; every setting is an argument with no default of its own: the values
+come from ``RewardZeroConfig`` (``rzjax.reward.config``), where each default is written once.
+"""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 
+from rzjax.reward.config import R_BASES, SHAPING_MODES, TAU_MODES
 
-def activation(phi: jnp.ndarray, tau: float = 0.7, k: float = 10.0) -> jnp.ndarray:
+
+def activation(phi: jnp.ndarray, tau: float | jnp.ndarray, k: float | jnp.ndarray) -> jnp.ndarray:
     """Progress-aware activation sigma(k (Phi - tau))."""
     return jax.nn.sigmoid(k * (jnp.asarray(phi, jnp.float32) - tau))
 
@@ -26,7 +32,7 @@ def threshold(
     if tau_mode == "absolute":
         return jnp.full_like(phi0, tau), jnp.full_like(phi0, k)
     if tau_mode != "relative":
-        raise ValueError(f"tau_mode={tau_mode!r}; valid: 'absolute', 'relative'")
+        raise ValueError(f"tau_mode={tau_mode!r}; valid: {', '.join(TAU_MODES)}")
     if span is None or not span > 0:
         raise ValueError(f"tau_mode='relative' needs span > 0 (Phi(goal) - Phi(s0)), got {span!r}")
     return phi0 + tau * span, jnp.full_like(phi0, k / span)
@@ -36,16 +42,17 @@ def completion_reward(
     phi: jnp.ndarray,
     phi_prev: jnp.ndarray,
     *,
-    r_base: str = "difference",
-    beta: float = 0.1,
-    tau: float = 0.7,
-    k: float = 10.0,
+    r_base: str,
+    beta: float,
+    tau: float | jnp.ndarray,
+    k: float | jnp.ndarray,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """R = r_base + beta * sigma(k (Phi - tau)) * (1 + max(0, Phi_t - Phi_{t-1})).
 
-    ``r_base`` is "difference" (Phi_t - Phi_{t-1}) or "potential" (Phi_t). ``beta`` defaults to
-    0.1, the value of the paper's experiments and ablation; its method section quotes 0.5.
-    ``tau`` and ``k`` may be per-env arrays (``threshold``). Returns ``(R, activation)``.
+    ``r_base`` is "difference" (Phi_t - Phi_{t-1}) or "potential" (Phi_t); ``beta`` the bonus
+    weight (``RewardZeroConfig.beta``: the paper's experiments use 0.1, its method section
+    quotes 0.5). ``tau`` and ``k`` may be per-env arrays (``threshold``). Returns
+    ``(R, activation)``.
     """
     phi = jnp.asarray(phi, jnp.float32)
     phi_prev = jnp.asarray(phi_prev, jnp.float32)
@@ -55,20 +62,20 @@ def completion_reward(
     elif r_base == "potential":
         base = phi
     else:
-        raise ValueError(f"r_base={r_base!r}; valid: 'difference', 'potential'")
+        raise ValueError(f"r_base={r_base!r}; valid: {', '.join(R_BASES)}")
     act = activation(phi, tau, k)
     return base + beta * act * (1.0 + jnp.maximum(diff, 0.0)), act
 
 
 def combine_rewards(
-    r_env: jnp.ndarray, r_zero: jnp.ndarray, *, mode: str = "dense+zero", weight: float = 1.0
+    r_env: jnp.ndarray, r_zero: jnp.ndarray, *, mode: str, weight: float
 ) -> jnp.ndarray:
     """r = r_env + w * R ("dense+zero") or R alone ("zero")."""
     if mode == "dense+zero":
         return r_env + weight * r_zero
     if mode == "zero":
         return jnp.broadcast_to(jnp.asarray(r_zero, jnp.float32), jnp.shape(r_env))
-    raise ValueError(f"mode={mode!r}; valid: 'dense+zero', 'zero'")
+    raise ValueError(f"mode={mode!r}; valid: {', '.join(SHAPING_MODES)}")
 
 
 def is_invocation_step(step_count: jnp.ndarray, interval: int) -> jnp.ndarray:

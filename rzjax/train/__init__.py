@@ -14,8 +14,9 @@ from collections.abc import Sequence
 from typing import Any
 
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
+from rzjax.run_folder import ResumePoint
 
-__all__ = ["NonFiniteTrainingError", "make_env", "train"]
+__all__ = ["NonFiniteTrainingError", "ResumePoint", "make_env", "train"]
 
 # Brax's episode logger repeats the loss metrics; rows keep them under training/ only.
 _LOSS_KEYS = {"total_loss", "policy_loss", "v_loss", "entropy_loss", "kl_mean", "learning_rate"}
@@ -57,15 +58,14 @@ class _EvalSchedule:
     training-episode metrics, then hands the parameters to ``on_params``.
     """
 
-    def __init__(self, config: ExperimentConfig, env: Any, episode_length: int,
-                 callbacks: Sequence[Callback], run: RunInfo):
+    def __init__(self, run: RunInfo, callbacks: Sequence[Callback]):
         import jax
 
-        self.config, self.env, self.episode_length = config, env, episode_length
-        self.callbacks, self.offset, self.fresh = callbacks, run.start_step, run.restore is None
         from rzjax.evaluate import EPOCH_EVAL_KEY_OFFSET
 
-        self.eval_key = jax.random.PRNGKey(EPOCH_EVAL_KEY_OFFSET + config.seed)
+        self.run, self.callbacks = run, callbacks
+        self.offset, self.fresh = run.start_step, run.restore is None
+        self.eval_key = jax.random.PRNGKey(EPOCH_EVAL_KEY_OFFSET + run.config.seed)
         self.rows: list[dict[str, float]] = []
         self.t0 = time.time()
         self._evaluator = None
@@ -90,14 +90,15 @@ class _EvalSchedule:
         from rzjax.evaluate import make_evaluator, summarize
 
         self.last_step = self.offset + step
-        if not self.config.evaluate:
+        run = self.run
+        if not run.config.evaluate:
             if step > 0:
                 _check_finite(params, "policy/value parameters", self.offset + step)
                 self._pending = (self.offset + step, params)
             return
         if self._evaluator is None:
-            self._evaluator = make_evaluator(self.env, make_policy, self.config.ppo.num_eval_envs,
-                                             self.episode_length)
+            self._evaluator = make_evaluator(run.env, make_policy, run.config.ppo.num_eval_envs,
+                                             run.episode_length)
         if step > 0:
             _check_finite(params, "policy/value parameters", self.offset + step)
             self._pending = (self.offset + step, params)  # saved once its row is logged
@@ -165,12 +166,14 @@ def _reference(config: ExperimentConfig, env: Any) -> tuple[Any, Any] | None:
 
 
 def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: Any = None,
-          clip_model: Any = None, restore: tuple[str | None, int] = (None, 0)) -> TrainResult:
+          clip_model: Any = None, restore: ResumePoint | None = None) -> TrainResult:
     """Train PPO as ``config`` says; ``callbacks`` see every evaluation row and the result.
 
     ``env`` and ``clip_model`` (a ``LoadedCLIP``) replace the ones the config names (e.g. to
-    share one loaded CLIP across seeds); ``restore`` = (checkpoint path, its step) resumes.
-    Non-finite losses or parameters raise ``NonFiniteTrainingError`` before ``on_params``.
+    share one loaded CLIP across seeds); ``restore``, a ``ResumePoint`` (what
+    ``rzjax.run_folder.prepare`` returns, or ``ResumePoint(checkpoint_path, its_step)``),
+    resumes from that checkpoint. Non-finite losses or parameters raise
+    ``NonFiniteTrainingError`` before ``on_params``.
     """
     import jax
 
@@ -182,6 +185,10 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     from rzjax.evaluate import FINAL_EVAL_KEY_OFFSET, make_evaluator, summarize
     from rzjax.reward.config import describe
 
+    if restore is not None and not isinstance(restore, ResumePoint):
+        raise TypeError(f"restore={restore!r}: expected a ResumePoint(checkpoint, step) "
+                        "(rzjax.train.ResumePoint) or None")
+    start = restore or ResumePoint()
     brax_compat.install()
     if jax.process_index() > 0:  # multi-host: process 0 alone evaluates, logs and checkpoints
         callbacks = ()
@@ -206,22 +213,22 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
         random_weights = has_random_weights(rz.embedder)
         # Shaped training env; Brax's eval env (unused: run_evals=False) stays unshaped.
         reward_kwargs = rz.ppo_kwargs(env)
-    restore_path, offset = restore
-    remaining = max(ppo.num_timesteps - offset, 0)
+    remaining = max(ppo.num_timesteps - start.step, 0)
     run = RunInfo(config=config, env=env, reward_model=label,
                   network_factory=ppo.network_factory(), episode_length=episode_length,
-                  start_step=offset, restore=restore_path, end_step=ppo.trained_steps(offset),
-                  reward_config=built, random_weights=random_weights)
+                  start_step=start.step, restore=start.checkpoint,
+                  end_step=ppo.trained_steps(start.step), reward_config=built,
+                  random_weights=random_weights)
     for cb in callbacks:
         cb.on_start(run)
 
-    schedule = _EvalSchedule(config, env, episode_length, callbacks, run)
+    schedule = _EvalSchedule(run, callbacks)
     make_policy, params, _ = ppo_train.train(
         env, **{**ppo.brax_kwargs(), "num_timesteps": remaining},
         episode_length=episode_length, **reward_kwargs, network_factory=run.network_factory,
         seed=config.seed, run_evals=False, num_eval_envs=ppo.num_eval_envs,
         log_training_metrics=config.train_metrics, training_metrics_steps=ppo.env_steps_per_update,
-        restore_checkpoint_path=restore_path, progress_fn=schedule.progress_fn,
+        restore_checkpoint_path=start.checkpoint, progress_fn=schedule.progress_fn,
         policy_params_fn=schedule.policy_params_fn, max_devices_per_host=devices)
     wall = time.time() - schedule.t0
     final: dict[str, float] = {}
