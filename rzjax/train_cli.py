@@ -26,8 +26,8 @@ from rzjax.experiment import ExperimentConfig
 from rzjax.run_folder import OptionNames
 from rzjax.train_flags import PROG, build_parser, finite_float, flag_overrides
 
-__all__ = ["PROG", "build_parser", "experiment_configs", "finite_float", "main", "run_dir",
-           "settings_lines", "weights_message"]
+__all__ = ["PROG", "LastCheckpoint", "build_parser", "experiment_configs", "finite_float", "main",
+           "run_dir", "settings_lines", "weights_message"]
 
 # How run-folder messages name their fixes here (the library speaks Python: overwrite=True).
 FLAG_NAMES = OptionNames(out="--out", resume="--resume", overwrite="--overwrite")

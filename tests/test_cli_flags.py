@@ -217,7 +217,7 @@ def test_choices_are_the_config_tuples():
     assert "caption" in _action(parser, "--potential").choices
     assert tuple(_action(parser, "--clip").choices) == model_names()
     assert rc.CLIP_ATTENTION is ATTENTION_IMPLS
-    assert rc.REWARD_MODES == ("dense", *rc.SHAPING_MODES)
+    assert rc.REWARD_MODES[0] == "dense" and rc.REWARD_MODES[1:] == rc.SHAPING_MODES
 
 
 def test_reward_modes_translate_one_way_both_directions():
@@ -291,3 +291,14 @@ def test_the_clip_default_is_written_once():
     import inspect
 
     assert inspect.signature(clip.load).parameters["name"].default == DEFAULT_MODEL
+
+
+def test_ctrl_c_names_the_newest_checkpoint_of_the_run_in_progress():
+    from types import SimpleNamespace
+
+    last = train_cli.LastCheckpoint()
+    assert last() == "no checkpoint was written by this run"
+    last.checkpointer = SimpleNamespace(last=None)
+    assert last() == "no checkpoint was written by this run"
+    last.checkpointer = SimpleNamespace(last="runs/x/checkpoints/000000001000")
+    assert last() == "last checkpoint runs/x/checkpoints/000000001000 (continue with --resume)"

@@ -156,3 +156,25 @@ def test_epoch_row_keeps_the_newest_episode_metrics_when_no_episode_ended():
     row = schedule.rows[-1]
     assert row["episode/potential/mean"] == 0.25 and row["episode/sum_reward"] == 3.0
     assert row["episode/sps"] == 7.0 and row["training/policy_loss"] == 0.5
+
+
+def test_restore_is_a_resume_point_that_reaches_run_info():
+    """train(restore=...) takes the ResumePoint run_folder.prepare returns; its checkpoint and
+    step reach RunInfo (a bare (path, step) tuple is refused in one line, before any work)."""
+    from rzjax.train import ResumePoint
+
+    config = experiment("point_mass", "dense", num_timesteps=600, **TINY)
+    with pytest.raises(TypeError, match=r"restore=\('ckpt', 100\): expected a ResumePoint"):
+        train(config, restore=("ckpt", 100))
+    seen = []
+
+    class StopAtStart(Callback):
+        def on_start(self, run):
+            seen.append(run)
+            raise _StartedError  # before Brax loads the (made-up) checkpoint
+
+    with pytest.raises(_StartedError):
+        train(config, [StopAtStart()], restore=ResumePoint("ckpt/000000000200", 200))
+    run = seen[0]
+    assert (run.restore, run.start_step) == ("ckpt/000000000200", 200)
+    assert run.end_step == config.ppo.trained_steps(200)
