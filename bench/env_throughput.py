@@ -163,10 +163,11 @@ def main() -> int:
     import jax
 
     import rzjax.tasks as tasks
+    from rzjax.tasks.base import MjxTask
 
     if args.quick:
         args.envs, args.steps, args.repeats, args.cpu_steps = "4,16", 5, 1, 40
-    names = [t for t in args.tasks.split(",") if t] or tasks.names()
+    names = [t for t in args.tasks.split(",") if t] or tasks.names(MjxTask)
     envs = [int(x) for x in args.envs.split(",")]
     variants = parse_variants(args.variants)
     impls = args.impl

@@ -126,10 +126,11 @@ def main() -> int:
     import jax
 
     import rzjax.tasks as tasks
+    from rzjax.tasks.base import MjxTask
 
     if args.quick:
         args.num_seeds = 8
-    names = [t for item in args.tasks for t in item.split(",") if t] or tasks.names()
+    names = [t for item in args.tasks for t in item.split(",") if t] or tasks.names(MjxTask)
     seeds = list(range(args.first_seed, args.first_seed + args.num_seeds))
     overrides = parse_overrides(args.set) if args.set else {}
     impls = args.impl

@@ -56,9 +56,8 @@ def main() -> int:
     from ppo_sps import measure_ppo_sps, random_weight_clip
 
     from rzjax.experiment import ExperimentConfig
-    from rzjax.registry import ppo_config
     from rzjax.reward import RewardZeroConfig, describe
-    from rzjax.train import make_env
+    from rzjax.tasks import make, ppo_config
 
     if args.quick:
         args.task, args.envs_per_device, args.resolution, args.updates_per_epoch = (
@@ -66,7 +65,7 @@ def main() -> int:
     present = jax.local_device_count()
     counts = [n for n in (int(x) for x in args.devices.split(",")) if n <= present]
     kind = getattr(jax.devices()[0], "device_kind", jax.devices()[0].platform)
-    env = make_env(args.task)
+    env = make(args.task)
     if args.quick:
         from rzjax import clip as rzclip
 

@@ -63,11 +63,10 @@ def throughput(args) -> list[dict]:
     from ppo_sps import measure_ppo_sps, random_weight_clip
 
     from rzjax.experiment import ExperimentConfig
-    from rzjax.registry import ppo_config
     from rzjax.reward import RewardZeroConfig, describe
-    from rzjax.train import make_env
+    from rzjax.tasks import make, ppo_config
 
-    env = make_env(args.task)
+    env = make(args.task)
     ppo = ppo_config(args.task, num_envs=args.envs) if not args.quick else ppo_config(
         "point_mass", num_envs=16, num_minibatches=4, unroll_length=5,
         num_updates_per_batch=1, policy_hidden=(16,), value_hidden=(16,))

@@ -35,8 +35,8 @@ def main(argv=None) -> int:
 
     from rzjax import videos
     from rzjax.policy import make_policy_factory
-    from rzjax.registry import make, ppo_config
     from rzjax.render import write_video
+    from rzjax.tasks import make, ppo_config
 
     env = make(args.task)
     ppo = ppo_config(args.task)

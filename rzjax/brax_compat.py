@@ -4,8 +4,8 @@ Brax's PPO (``ppo/train.py``) and ``training/pmap.py`` still call it. ``install(
 with public JAX APIs, as the JAX pmap migration guide's drop-in replacement. It runs where Brax's
 trainer is about to be used, never at import: in ``rzjax.train.train``, in
 ``RewardZero.wrap_env_fn`` (so also ``RewardZero.ppo_kwargs``), and wherever rzjax builds an env
-(``rzjax.tasks.make``, ``rzjax.registry.make``), so a user's own ``ppo.train`` on an rzjax env
-works with no call of theirs.
+(``rzjax.tasks.make``), so a user's own ``ppo.train`` on an rzjax env works with no call of
+theirs.
 
 Why not pin JAX instead: JAX 0.9.2 still has ``device_put_replicated``, but rzjax's fused CLIP
 attention kernel needs JAX 0.10's Pallas (``jax.experimental.pallas.triton.dot``), flax >= 0.12.7

@@ -14,11 +14,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from rzjax import validate
 from rzjax.clip.config import model_names
 from rzjax.ppo_config import PPOConfig
-from rzjax.registry import check_overrides, ppo_config
-from rzjax.registry import names as env_names
 
-if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package imports brax,
-    # and the command line imports this module before it quiets mujoco's import notices
+if TYPE_CHECKING:  # at run time imported where used: the rzjax.reward package imports brax
     from rzjax.reward.config import RewardZeroConfig
 
 REWARD_MODES = ("dense", "zero", "dense+zero")
@@ -34,11 +31,11 @@ class ExperimentConfig:
     """One PPO run: task (+ config overrides), PPO settings, reward, CLIP name and seed.
 
     Attributes:
-      task: an env name (``rzjax.registry.names()``: the five tasks and the point_mass toy),
+      task: an env name (``rzjax.tasks.names()``: the five tasks and the point_mass toy),
         or a label of your own env passed to ``train(..., env=...)``.
       task_overrides: ``(field, value)`` pairs replacing fields of the task's config.
       ppo: Brax PPO settings; None (the default) takes the task's tuned ones
-        (``rzjax.registry.ppo_config(task)``). A task without tuned settings (your own env
+        (``rzjax.tasks.ppo_config(task)``). A task without tuned settings (your own env
         passed to ``train(..., env=...)``) needs an explicit ``ppo``.
       reward: the Reward-Zero config, or None for the env's dense reward alone. Its ``mode``
         says whether Reward-Zero is added to the dense reward ("dense+zero") or replaces it.
@@ -67,10 +64,11 @@ class ExperimentConfig:
 
     def __post_init__(self):
         from rzjax.reward.config import RewardZeroConfig
+        from rzjax.tasks import registry  # at run time: the tasks import brax and mujoco
 
         if self.ppo is None and isinstance(self.task, str):
             try:  # the task's own tuned settings, never another task's
-                tuned = ppo_config(self.task)
+                tuned = registry.ppo_config(self.task)
             except ValueError as e:
                 raise validate.ConfigError(f"{e}; pass ppo=PPOConfig(...) for a task without "
                                            "tuned PPO settings") from None
@@ -79,8 +77,8 @@ class ExperimentConfig:
         names = [name for name, _ in self.task_overrides]
         if len(set(names)) != len(names):
             validate.fail(self, "task_overrides", "must name each field once")
-        if self.task_overrides and self.task in env_names():
-            check_overrides(self.task, dict(self.task_overrides))  # before anything is built
+        if self.task_overrides and self.task in registry.names():
+            registry.make_config(self.task, **dict(self.task_overrides))  # before any build
 
     @property
     def reward_mode(self) -> str:
@@ -108,6 +106,7 @@ def experiment(task: str = "push_cube", reward: str = "dense", *, seed: int = 0,
     ``reward_config`` (default ``RewardZeroConfig()``) gets that mode.
     """
     from rzjax.reward.config import RewardZeroConfig
+    from rzjax.tasks.registry import ppo_config
 
     if reward not in REWARD_MODES:
         raise ValueError(f"reward={reward!r} is not one of {', '.join(REWARD_MODES)}")

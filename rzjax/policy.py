@@ -87,13 +87,13 @@ def load_policy(run_dir: str | os.PathLike, step: int | None = None, *,
     with quiet_imports.quiet():
         from brax.training import checkpoint as brax_ckpt
 
+    from rzjax import tasks
     from rzjax.run_config import experiment_from_metadata, read_metadata
-    from rzjax.train import make_env
 
     run_dir = os.path.abspath(os.fspath(run_dir))
     config = experiment_from_metadata(read_metadata(run_dir))
     path, found = find_checkpoint(run_dir, step)
-    env = env if env is not None else make_env(config)
+    env = env if env is not None else tasks.make(config.task, **dict(config.task_overrides))
     make_policy = make_policy_factory(config.ppo.network_factory(), env.observation_size,
                                       env.action_size, config.ppo.normalize_observations)
     params = brax_ckpt.load(path)

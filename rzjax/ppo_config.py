@@ -2,7 +2,7 @@
 
 The defaults are ManiSkill 3's ``examples/baselines/ppo/ppo.py`` defaults (gamma 0.8, GAE lambda
 0.9, lr 3e-4, clip 0.2, max grad norm 0.5, vf coef 0.5, entropy 0, 32 minibatches, actor and
-critic MLPs 3x256); the tuned settings of every task are in ``rzjax.registry``.
+critic MLPs 3x256); the tuned settings of every task are in ``rzjax.tasks.registry``.
 """
 
 from __future__ import annotations

@@ -10,7 +10,6 @@ field it sets.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import os
 from collections.abc import Mapping
@@ -59,20 +58,12 @@ def _checked(cls: type, scope: str, values: Mapping[str, Any]) -> dict[str, Any]
 
 
 def _task_field_check(task: str, field: str, value: Any) -> Any:
-    """A task override checked against the task's config class (the toy: its keywords)."""
-    from rzjax import registry
+    """A task override checked against the config class of the env table's ``task``."""
+    from rzjax import tasks
 
-    if task not in registry.names():
+    if task not in tasks.names():
         return value  # the user's own env: its constructor checks
-    if task in registry.task_targets():
-        from rzjax import tasks
-
-        return check_field(tasks.task_class(task).config_class, "task", field, value)
-    params = inspect.signature(registry.toy_class(task)).parameters
-    if field not in params:
-        raise ValueError(f"task.{field}: {task} has no setting {field!r}; valid: "
-                         f"{', '.join(sorted(params))}")
-    return value
+    return check_field(tasks.task_class(task).config_class, "task", field, value)
 
 
 def experiment_from_metadata(meta: Mapping[str, Any]) -> ExperimentConfig:
@@ -118,14 +109,10 @@ def apply_overrides(config: ExperimentConfig,
 
 
 def task_settings(config: ExperimentConfig) -> dict[str, Any]:
-    """The task's resolved settings: its config's fields, or the toy's keyword arguments."""
-    from rzjax import registry
+    """The task's resolved settings: its config's fields (your own env: the overrides)."""
+    from rzjax import tasks
 
     over = dict(config.task_overrides)
-    if config.task in registry.task_targets():
-        from rzjax import tasks
-
-        return dataclasses.asdict(dataclasses.replace(tasks.default_config(config.task), **over))
-    if config.task in registry.names():
-        return {**registry.toy_defaults(config.task), **over}
-    return over
+    if config.task not in tasks.names():
+        return over
+    return dataclasses.asdict(tasks.make_config(config.task, **over))

@@ -160,9 +160,10 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
 
     from rzjax import callbacks as cbs
     from rzjax import clip as rzclip
-    from rzjax import run_folder
+    from rzjax import run_folder, tasks
     from rzjax import train as tr
     from rzjax.reward.config import describe
+    from rzjax.tasks.base import MjxTask
     from rzjax.video_callback import VideoRecorder
 
     first = configs[0]
@@ -177,11 +178,13 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     for line in settings_lines(configs[-1]):
         print(line)
     ppo = first.ppo
-    if jax.default_backend() == "cpu" and first.task != "point_mass" and ppo.num_envs > CPU_ENVS:
+    env = tasks.make(first.task, **dict(first.task_overrides))
+    # MJX physics and rendering are slow on a CPU; the toy (not an MjxTask) is quick
+    mjx_on_cpu = jax.default_backend() == "cpu" and isinstance(env, MjxTask)
+    if mjx_on_cpu and ppo.num_envs > CPU_ENVS:
         print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX on a CPU "
               f"gets no faster per env step with more envs; use a GPU, or try --num-envs 8 "
               f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
-    env = tr.make_env(first)
     starts = []
     lead = jax.process_index() == 0  # multi-host: process 0 alone owns the run folders
     for config in configs:  # every folder is checked before any training starts
@@ -210,8 +213,7 @@ def _train_all(args, configs: list[ExperimentConfig], clip, progress) -> int:
     from rzjax.videos import frame_settings
 
     side = frame_settings(first.reward, video_size)[0]
-    if (jax.default_backend() == "cpu" and first.task != "point_mass" and not args.no_video
-            and side > CPU_VIDEO_SIDE):
+    if mjx_on_cpu and not args.no_video and side > CPU_VIDEO_SIDE:
         print(f"note: the end-of-run video renders {args.video_episodes} episodes at {side} px: "
               f"minutes on a CPU (docs/training.md); --video-size 64 or --no-video for less",
               file=sys.stderr)

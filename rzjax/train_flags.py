@@ -19,7 +19,6 @@ from rzjax.clip.config import model_names
 from rzjax.experiment import REWARD_MODES, ExperimentConfig
 from rzjax.overrides import SCOPES, parse_overrides
 from rzjax.ppo_config import PPOConfig
-from rzjax.registry import names as env_names
 
 __all__ = ["PPO_FLAGS", "PROG", "REWARD_FLAGS", "build_parser", "finite_float",
            "flag_overrides"]
@@ -46,9 +45,9 @@ def _reward_defaults() -> dict[str, Any]:
 
 def _ppo_default(field: str) -> str:
     """A PPO field's default as ``--help`` shows it: one value, or each task's."""
-    from rzjax.registry import ppo_config
+    from rzjax.tasks import names, ppo_config
 
-    values = {t: getattr(ppo_config(t), field) for t in env_names()}
+    values = {t: getattr(ppo_config(t), field) for t in names()}
     if len(set(map(repr, values.values()))) == 1:
         return str(next(iter(values.values())))
     return "the task's: " + ", ".join(f"{t} {v}" for t, v in values.items())
@@ -102,10 +101,9 @@ def _metavar(flag: str) -> str:
 
 
 def _episode_length_default() -> str:
-    from rzjax import registry, tasks
+    from rzjax import tasks
 
-    lengths = {t: (tasks.default_config(t).episode_length if t in registry.task_targets()
-                   else registry.toy_defaults(t)["episode_length"]) for t in env_names()}
+    lengths = {t: tasks.default_config(t).episode_length for t in tasks.names()}
     return "the task's: " + ", ".join(f"{t} {n}" for t, n in lengths.items())
 
 
@@ -126,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
         TAU_MODES,
         RewardZeroConfig,
     )
+    from rzjax.tasks import names as env_names
     from rzjax.video_callback import VIDEO_DEFAULTS
     from rzjax.videos import DEFAULT_SIZE
     from rzjax.wandb_logger import WANDB_DEFAULTS, WANDB_MODES
@@ -178,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add(g, "--clip-attention", choices=CLIP_ATTENTION, default_text=rz["clip_attention"],
          help="CLIP attention kernel (auto: the fused Pallas kernel on GPU in bf16 up to 256 "
               "tokens, cuDNN beyond, else XLA)")
-    q = p.add_argument_group("PPO (PPOConfig; defaults: the task's, rzjax/registry.py)")
+    q = p.add_argument_group("PPO (PPOConfig; defaults: the task's, rzjax.tasks.registry)")
     for flags, field, text in PPO_FLAGS:
         _add(q, *flags, type=_field_type(PPOConfig, field), default_text=_ppo_default(field),
              dest=field, metavar=_metavar(flags[0]), help=text)

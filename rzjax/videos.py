@@ -1,11 +1,11 @@
 """Rollout videos of a policy, drawn by the in-graph renderer that feeds the reward.
 
 ``make_rollout(env, make_policy, render, episodes)`` is one jitted ``(params, key) -> Rollout``:
-``episodes`` envs from fresh initial states, each the full episode length (no resets, as in
-evaluation), rendered frame by frame inside the same ``lax.scan``. ``video_frames`` sets the
-episodes side by side, each framed by a thin border that turns green at the steps where the
-task reports success (outside the rendered pixels, which stay as the reward saw them), and
-``rzjax.render.write_video`` writes the MP4 through ``rzjax.atomic``.
+``episodes`` envs from fresh initial states, each the full episode length (no resets: the
+evaluator's loop, ``rzjax.rollout.policy_rollout``), rendered frame by frame inside it.
+``video_frames`` sets the episodes side by side, each framed by a thin border that turns green
+at the steps where the task reports success (outside the rendered pixels, which stay as the
+reward saw them), and ``rzjax.render.write_video`` writes the MP4 through ``rzjax.atomic``.
 """
 
 from __future__ import annotations
@@ -58,32 +58,22 @@ def video_fps(env: Any, default: int = 20) -> int:
 
 def make_rollout(env: Any, make_policy: Callable, render: Callable, episodes: int,
                  episode_length: int | None = None) -> Callable[[Any, Any], Rollout]:
-    """A jitted ``(params, key) -> Rollout`` of the deterministic policy over ``episodes``."""
+    """A jitted ``(params, key) -> Rollout`` of the deterministic policy over ``episodes``
+    (``episode_length`` steps; None: the env's own, ``rzjax.rollout.episode_length``)."""
     import jax
 
-    from rzjax import quiet_imports
+    from rzjax import rollout
 
-    with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
-        from brax.envs.wrappers import training as brax_training
-
-    length = int(episode_length or getattr(env, "episode_length", 50))
-    venv = brax_training.VmapWrapper(env)
     draw = jax.vmap(render)
+    length = episode_length or rollout.episode_length(env)
+    steps = rollout.policy_rollout(
+        env, make_policy, episodes, length,
+        lambda state: (draw(state.pipeline_state), state.metrics["success"], state.reward))
 
     def run(params, key):
-        policy = make_policy(params, deterministic=True)
-        key_reset, key_act = jax.random.split(key)
-        state = venv.reset(jax.random.split(key_reset, episodes))
-
-        def body(carry, k):
-            action, _ = policy(carry.obs, k)
-            nxt = venv.step(carry, action)
-            return nxt, (draw(nxt.pipeline_state), nxt.metrics["success"], nxt.reward)
-
-        first = draw(state.pipeline_state)
-        _, (frames, success, reward) = jax.lax.scan(body, state,
-                                                    jax.random.split(key_act, length))
-        return Rollout(jax.numpy.concatenate([first[None], frames]), success, reward)
+        first, (frames, success, reward) = steps(params, key)
+        return Rollout(jax.numpy.concatenate([draw(first.pipeline_state)[None], frames]),
+                       success, reward)
 
     return jax.jit(run)
 

@@ -55,10 +55,10 @@ from mujoco import mjx
 
 from rzjax import validate
 from rzjax.tasks import open_drawer_oracle, scene
-from rzjax.tasks.base import Oracle, TaskConfig
+from rzjax.tasks.base import Oracle
 from rzjax.tasks.panda import robot
 from rzjax.tasks.panda.pose import yaw_quat
-from rzjax.tasks.panda.task import PandaTask
+from rzjax.tasks.panda.task import PandaConfig, PandaTask
 from rzjax.tasks.scene import pair_friction
 
 CARCASS_RGBA = (0.55, 0.38, 0.24, 1.0)  # walnut
@@ -77,12 +77,11 @@ __all__ = ["OpenDrawer", "OpenDrawerConfig", "drawer_terms", "sample_geometry"]
 
 
 @dataclasses.dataclass(frozen=True)
-class OpenDrawerConfig(TaskConfig):
-    """OpenCabinetDrawer-v1 with the Panda; cabinet geometry fixed per instance."""
+class OpenDrawerConfig(PandaConfig):
+    """OpenCabinetDrawer-v1 with the Panda; cabinet geometry fixed per instance. MJX solver:
+    ``PandaConfig``'s defaults (0.005 s steps, 4 Newton iterations)."""
 
     episode_length: int = 100
-    sim_dt: float = 0.005
-    solver_iterations: int = 4
     cabinet_size: tuple[float, float, float] = (0.42, 0.56, 0.55)  # depth, width, height
     drawer_height: float = 0.16  # height of the drawer front
     drawer_travel: float = 0.26
@@ -98,7 +97,6 @@ class OpenDrawerConfig(TaskConfig):
     yaw_range: tuple[float, float] = (-0.1 * math.pi, 0.1 * math.pi)
 
     RULES = {
-        "solver_iterations": validate.at_least(1),
         "cabinet_size": validate.each(validate.above(0)),  # and the box below
         "drawer_height": validate.above(0),
         "drawer_travel": validate.above(0),
@@ -182,7 +180,7 @@ class OpenDrawer(PandaTask):
         c: OpenDrawerConfig = self._config
         lay = drawer_layout(c)
         depth, width, height, dz = lay["depth"], lay["width"], lay["height"], lay["drawer_z"]
-        spec = self._new_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = self._new_spec()
         scene.add_table_scene(spec, table=False)
         box = mujoco.mjtGeom.mjGEOM_BOX
         # MJX (3.17) does not carry a mocap body's pose to its child bodies, so the carcass is

@@ -54,10 +54,10 @@ from mujoco import mjx
 
 from rzjax import validate
 from rzjax.tasks import peg_insertion_oracle, scene
-from rzjax.tasks.base import Oracle, TaskConfig
+from rzjax.tasks.base import Oracle
 from rzjax.tasks.panda import robot
 from rzjax.tasks.panda.pose import yaw_quat
-from rzjax.tasks.panda.task import PandaTask
+from rzjax.tasks.panda.task import PandaConfig, PandaTask
 from rzjax.tasks.scene import pair_friction
 
 HEAD_RGBA = (0.843, 0.173, 0.094, 1.0)  # #EC7357 linearised as ManiSkill's hex2rgba does.
@@ -71,7 +71,7 @@ __all__ = ["PegInsertion", "PegInsertionConfig", "box_walls", "peg_terms", "samp
 
 
 @dataclasses.dataclass(frozen=True)
-class PegInsertionConfig(TaskConfig):
+class PegInsertionConfig(PandaConfig):
     """PegInsertionSide-v1 constants (ManiSkill's ``peg_insertion_side.py``), one geometry."""
 
     episode_length: int = 100
@@ -94,7 +94,6 @@ class PegInsertionConfig(TaskConfig):
     box_yaw_range: tuple[float, float] = (math.pi / 2 - math.pi / 8, math.pi / 2 + math.pi / 8)
 
     RULES = {
-        "solver_iterations": validate.at_least(1),
         "peg_half_length": validate.above(0),
         "peg_half_width": validate.above(0),
         "hole_offset": validate.ANY,  # checked against the peg's size below
@@ -196,7 +195,7 @@ class PegInsertion(PandaTask):
     # -- model -----------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: PegInsertionConfig = self._config
-        spec = self._new_spec(sim_dt=c.sim_dt, iterations=c.solver_iterations)
+        spec = self._new_spec()
         scene.add_table_scene(spec)
         length, r = c.peg_half_length, c.peg_half_width
         peg = spec.worldbody.add_body(name="peg", pos=(0.0, -0.15, r))

@@ -41,9 +41,9 @@ from mujoco import mjx
 
 from rzjax import validate
 from rzjax.tasks import push_cube_oracle, scene
-from rzjax.tasks.base import Oracle, TaskConfig
+from rzjax.tasks.base import Oracle
 from rzjax.tasks.panda import robot
-from rzjax.tasks.panda.task import PandaTask
+from rzjax.tasks.panda.task import PandaCubeConfig, PandaTask
 from rzjax.tasks.scene import pair_friction
 
 CUBE_RGBA = (12 / 255, 42 / 255, 160 / 255, 1.0)
@@ -55,14 +55,11 @@ __all__ = ["PushCube", "PushCubeConfig"]
 
 
 @dataclasses.dataclass(frozen=True)
-class PushCubeConfig(TaskConfig):
-    """PushCube-v1 constants (ManiSkill's ``push_cube.py``) and MJX solver settings."""
+class PushCubeConfig(PandaCubeConfig):
+    """PushCube-v1 constants (ManiSkill's ``push_cube.py``); MJX solver: ``PandaCubeConfig``'s
+    defaults (4 Newton and 4 line-search iterations, elliptic cones)."""
 
     episode_length: int = 50
-    sim_dt: float = 0.01
-    solver_iterations: int = 4
-    ls_iterations: int = 4
-    cone: str = "elliptic"
     robot_init_qpos_noise: float = 0.02
     cube_half_size: float = 0.02
     cube_xy_range: float = 0.1  # xy ~ U([-range, range]^2)
@@ -70,9 +67,6 @@ class PushCubeConfig(TaskConfig):
     cube_friction: float = scene.DEFAULT_FRICTION
 
     RULES = {
-        "solver_iterations": validate.at_least(1),
-        "ls_iterations": validate.at_least(1),
-        "cone": validate.one_of(scene.CONES),
         "robot_init_qpos_noise": validate.at_least(0),
         "cube_half_size": validate.above(0),
         "cube_xy_range": validate.at_least(0),
@@ -101,12 +95,7 @@ class PushCube(PandaTask):
     # -- model ---------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: PushCubeConfig = self._config
-        spec = self._new_spec(
-            sim_dt=c.sim_dt,
-            iterations=c.solver_iterations,
-            ls_iterations=c.ls_iterations,
-            cone=c.cone,
-        )
+        spec = self._new_spec()
         scene.add_table_scene(spec)
         h = c.cube_half_size
         cube = spec.worldbody.add_body(name="cube", pos=(0.0, 0.0, h))

@@ -44,10 +44,10 @@ from mujoco import mjx
 
 from rzjax import validate
 from rzjax.tasks import scene, stack_cube_oracle
-from rzjax.tasks.base import Oracle, TaskConfig
+from rzjax.tasks.base import Oracle
 from rzjax.tasks.panda import robot
 from rzjax.tasks.panda.pose import yaw_quat
-from rzjax.tasks.panda.task import PandaTask
+from rzjax.tasks.panda.task import PandaCubeConfig, PandaTask
 from rzjax.tasks.scene import pair_friction
 
 RED = (1.0, 0.0, 0.0, 1.0)
@@ -60,11 +60,10 @@ __all__ = ["StackCube", "StackCubeConfig"]
 
 
 @dataclasses.dataclass(frozen=True)
-class StackCubeConfig(TaskConfig):
+class StackCubeConfig(PandaCubeConfig):
     """StackCube-v1 constants (ManiSkill's ``stack_cube.py``) and MJX solver settings."""
 
     episode_length: int = 50
-    sim_dt: float = 0.01
     solver_iterations: int = 10
     ls_iterations: int = 8
     cone: str = "pyramidal"
@@ -75,9 +74,6 @@ class StackCubeConfig(TaskConfig):
     cube_friction: float = scene.DEFAULT_FRICTION
 
     RULES = {
-        "solver_iterations": validate.at_least(1),
-        "ls_iterations": validate.at_least(1),
-        "cone": validate.one_of(scene.CONES),
         "robot_init_qpos_noise": validate.at_least(0),
         "cube_half_size": validate.above(0),
         "offset_range": validate.at_least(0),
@@ -109,12 +105,7 @@ class StackCube(PandaTask):
     # -- model ---------------------------------------------------------------------------
     def _build_mj_model(self) -> mujoco.MjModel:
         c: StackCubeConfig = self._config
-        spec = self._new_spec(
-            sim_dt=c.sim_dt,
-            iterations=c.solver_iterations,
-            ls_iterations=c.ls_iterations,
-            cone=c.cone,
-        )
+        spec = self._new_spec()
         scene.add_table_scene(spec)
         h = c.cube_half_size
         for name, rgba, y in (("cubeA", RED, -0.05), ("cubeB", GREEN, 0.05)):

@@ -126,7 +126,7 @@ def check_nan_action(h: TaskHarness) -> None:
 
 def check_bad_inputs(name: str, env) -> None:
     """Unknown task, unknown override and a wrong action shape raise clear ValueErrors."""
-    with pytest.raises(ValueError, match="unknown task"):
+    with pytest.raises(ValueError, match="unknown env"):
         tasks.make(name + "_typo")
     with pytest.raises(ValueError, match="unknown override"):
         tasks.make(name, episode_lenght=3)

@@ -77,7 +77,7 @@ def test_plots(tmp_path, plant):
 def test_run_folder_files(tmp_path, plant):
     from rzjax.callbacks import RunFolder
     from rzjax.experiment import ExperimentConfig, RunInfo, TrainResult
-    from rzjax.reward.toy import PointMass
+    from rzjax.tasks.point_mass import PointMass
 
     out = tmp_path / "run"
     start = run_folder.prepare(str(out), {"task": "point_mass", "ppo": {}}, resume=False,

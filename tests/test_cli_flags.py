@@ -14,8 +14,8 @@ from rzjax import overrides, train_cli, train_flags
 from rzjax.clip import conversion as clip_conversion
 from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
-from rzjax.registry import ppo_config
 from rzjax.reward.config import RewardZeroConfig
+from rzjax.tasks import ppo_config
 
 
 def _configs(argv):
@@ -70,9 +70,9 @@ def test_every_config_field_is_settable_with_one_syntax():
     assert (ppo.discounting, ppo.reward_scaling) == (0.97, 2.0)
     assert config.reward.beta == 0.5 and config.reward.shadows is False
     assert dict(config.task_overrides) == {"episode_length": 100}
-    from rzjax.train import make_env
+    from rzjax import tasks
 
-    assert make_env(config).episode_length == 100
+    assert tasks.make(config.task, **dict(config.task_overrides)).episode_length == 100
     # --set comes after the flags; aliases of Brax / CleanRL names
     (c,) = _configs(["--task", "point_mass", "--steps", "10", "--set", "ppo.num_timesteps=20"])
     assert c.ppo.num_timesteps == 20
@@ -130,7 +130,7 @@ def test_flag_names_mean_the_same_in_every_command():
 
 def test_config_repeats_a_recorded_run(tmp_path):
     from rzjax.callbacks import run_metadata
-    from rzjax.reward.toy import PointMass
+    from rzjax.tasks.point_mass import PointMass
 
     recorded = ExperimentConfig(
         task="point_mass", ppo=ppo_config("point_mass", num_envs=16, policy_hidden=(8, 8)),

@@ -3,12 +3,18 @@ and ExperimentConfig takes the PPO settings of its own task."""
 
 import pytest
 
-from rzjax import clip, registry, tasks
+from rzjax import clip, tasks
 from rzjax.experiment import ExperimentConfig, experiment
 from rzjax.ppo_config import PPOConfig
-from rzjax.registry import names, ppo_config
 from rzjax.reward.config import DENSE_LABEL, ORACLE_LABEL, RewardZeroConfig, describe
-from rzjax.reward.toy import PointMass
+from rzjax.tasks import names, ppo_config, registry
+from rzjax.tasks.anymal_reach import AnymalReach
+from rzjax.tasks.base import MjxTask
+from rzjax.tasks.open_drawer import OpenDrawer
+from rzjax.tasks.peg_insertion import PegInsertion
+from rzjax.tasks.point_mass import PointMass, PointMassConfig
+from rzjax.tasks.push_cube import PushCube
+from rzjax.tasks.stack_cube import StackCube
 from rzjax.train_cli import build_parser
 
 
@@ -38,18 +44,40 @@ def _choices(parser, flag):
 
 
 def test_one_table_of_env_names():
-    assert names() == sorted([*tasks.names(), "point_mass"])
-    assert tasks.names() == sorted(registry.task_targets())
-    for name in tasks.names():
-        assert type(registry.make(name)) is tasks.task_class(name)
-    toy = registry.make("point_mass")
+    """One table of imported classes: one names(), one builder, every env from its config."""
+    classes = {"anymal_reach": AnymalReach, "open_drawer": OpenDrawer,
+               "peg_insertion": PegInsertion, "point_mass": PointMass, "push_cube": PushCube,
+               "stack_cube": StackCube}
+    assert names() == registry.names() == sorted(classes)
+    assert names(MjxTask) == sorted(set(classes) - {"point_mass"})  # the five with oracles
+    for name, cls in classes.items():
+        assert tasks.task_class(name) is cls
+        config = tasks.default_config(name)
+        assert type(config) is cls.config_class
+        assert tasks.make_config(name) == config
+    toy = tasks.make("point_mass")
     assert isinstance(toy, PointMass) and toy._physics == "euler"  # the fast CPU fixture
-    assert registry.make("point_mass", physics="mjx")._physics == "mjx"
+    assert toy.config == PointMassConfig(physics="euler") == tasks.default_config("point_mass")
+    assert tasks.make("point_mass", physics="mjx")._physics == "mjx"
+    assert tasks.make("point_mass", episode_length=7).episode_length == 7
+    for bad in ({"bogus": 1}, {"physics": "rk4"}, {"episode_length": 0}):
+        with pytest.raises(ValueError, match="bogus|physics='rk4'|episode_length=0"):
+            tasks.make_config("point_mass", **bad)
     with pytest.raises(ValueError, match="unknown env 'nope'; valid: anymal_reach"):
-        registry.make("nope")
+        tasks.make("nope")
     parser = build_parser()
     assert _choices(parser, "--task") == names()
     assert _choices(parser, "--clip") == clip.model_names()
+
+
+def test_the_toy_is_built_from_its_config_like_the_tasks():
+    config = PointMassConfig(target=[0.1, -0.2], episode_length=9)
+    assert config.target == (0.1, -0.2)  # normalised as it passes
+    assert PointMass(config).config == config == PointMass(target=(0.1, -0.2),
+                                                         episode_length=9).config
+    assert PointMass(config).episode_length == 9
+    with pytest.raises(ValueError, match="PointMassConfig.n_substeps=0: must be an int >= 1"):
+        PointMass(n_substeps=0)
 
 
 def test_one_table_of_clip_names():

@@ -11,10 +11,9 @@ import pytest
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = (("rzjax", "rzjax"), ("tasks", "rzjax.tasks"))  # folder -> package (pyproject.toml)
 
-# Circles still there, each an item of its own: the env tables (rzjax.registry and
-# tasks/registry.py), completion/'s evaluator and metrics, the reward wrapper and RewardZero.
+# Circles still there, each an item of its own: completion/'s evaluator and metrics, the
+# reward wrapper and RewardZero.
 KNOWN_CIRCLES = [
-    {"rzjax.registry", "rzjax.tasks", "rzjax.tasks.registry"},
     {"rzjax.completion.benchmark", "rzjax.completion.evaluator", "rzjax.completion.metrics"},
     # Type names only (TYPE_CHECKING) and one lazy call: the env wrapper and the span
     # calibration take the RewardZero value that builds them.
@@ -111,6 +110,15 @@ def test_the_graph_sees_lazy_and_relative_imports():
     assert "rzjax.atomic" in graph["rzjax.metrics_log"]  # ``from rzjax import atomic``
 
 
+def test_the_env_table_imports_every_env_it_names():
+    """One table (rzjax.tasks.registry) of imported classes: each env module is an edge."""
+    graph = _graph()
+    envs = {f"rzjax.tasks.{n}" for n in ("anymal_reach", "open_drawer", "peg_insertion",
+                                         "point_mass", "push_cube", "stack_cube")}
+    assert envs <= graph["rzjax.tasks.registry"]
+    assert "rzjax.registry" not in graph and "rzjax.reward.toy" not in graph
+
+
 def test_no_import_circle_but_the_known_ones():
     circles = _circles(_graph())
     new = [sorted(c) for c in circles if c not in KNOWN_CIRCLES]
@@ -119,7 +127,8 @@ def test_no_import_circle_but_the_known_ones():
     for pair in (("rzjax.clip.io", "rzjax.clip.tokenizer"),
                  ("rzjax.clip.layers", "rzjax.clip.pallas_attention"),
                  ("rzjax.metrics_log", "rzjax.run_folder"), ("rzjax.policy", "rzjax.run_folder"),
-                 ("rzjax.train", "rzjax.train_cli"), ("rzjax.evaluate", "rzjax.evaluate_cli")):
+                 ("rzjax.train", "rzjax.train_cli"), ("rzjax.evaluate", "rzjax.evaluate_cli"),
+                 ("rzjax.tasks", "rzjax.tasks.registry")):
         assert not any(set(pair) <= c for c in circles), pair
 
 

@@ -311,7 +311,7 @@ def test_reward_resolution_limit_is_up_front():
 
 def test_toy_render_fn_rejects_huge_sizes_before_tracing():
     from rzjax.render import MAX_RESOLUTION
-    from rzjax.reward.toy import PointMass
+    from rzjax.tasks.point_mass import PointMass
 
     env = PointMass()
     with pytest.raises(ValueError, match=f"exceeds the limit of {MAX_RESOLUTION}"):
@@ -343,7 +343,7 @@ def test_import_has_no_side_effects():
         assert hasattr(jax, "device_put_replicated") == patched
         print("imported")
         from rzjax.reward import RewardZero, RewardZeroConfig
-        from rzjax.reward.toy import PointMass
+        from rzjax.tasks.point_mass import PointMass
         rz = RewardZero.create(PointMass(), config=RewardZeroConfig(potential="oracle"))
         rz.ppo_kwargs(PointMass())  # where Brax's ppo.train is next: it needs the shim
         assert hasattr(jax, "device_put_replicated")

@@ -12,7 +12,7 @@ SCRIPT = textwrap.dedent("""
     from brax.training.agents.ppo import train as ppo_train
     from fake_embedder import FakeEmbedder
     from rzjax.reward import RewardZero, RewardZeroConfig
-    from rzjax.reward.toy import PointMass
+    from rzjax.tasks.point_mass import PointMass
 
     assert jax.local_device_count() == 4, jax.devices()
     env = PointMass(physics="euler")

@@ -16,7 +16,7 @@ from mujoco.mjx import warp as mjxw
 
 import rzjax.tasks as tasks
 from rzjax.tasks import scene
-from rzjax.tasks.base import TaskConfig, warp_buffer_sizes
+from rzjax.tasks.base import MjxTask, TaskConfig, warp_buffer_sizes
 from rzjax.tasks.panda import grasp
 
 
@@ -34,7 +34,7 @@ from rzjax.tasks.panda import grasp
 def test_every_task_config_checks_its_backend(fields, message):
     with pytest.raises(ValueError, match="^TaskConfig" + message):
         TaskConfig(**fields)
-    for name in tasks.names():
+    for name in tasks.names(MjxTask):
         cls = type(tasks.default_config(name))
         with pytest.raises(ValueError, match=f"^{cls.__name__}" + message):
             cls(**fields)
@@ -51,7 +51,7 @@ def test_jax_backend_is_the_default_and_explicit():
 def test_warp_is_refused_where_it_cannot_be_imported(monkeypatch):
     monkeypatch.setattr(mjxw, "WARP_INSTALLED", False)
     monkeypatch.setitem(sys.modules, "warp", None)  # `import warp` raises ImportError
-    for name in tasks.names():
+    for name in tasks.names(MjxTask):
         with pytest.raises(ImportError) as err:
             tasks.make(name, impl="warp")
         msg = str(err.value)

@@ -17,8 +17,8 @@ PLAIN_BRAX = textwrap.dedent("""
     xla_cpu.configure()
     had_it = hasattr(jax, "device_put_replicated")
     from brax.training.agents.ppo import networks, train as ppo
-    from rzjax import registry
-    env = registry.make("point_mass")
+    from rzjax import tasks
+    env = tasks.make("point_mass")
     make_policy, params, metrics = ppo.train(
         env, num_timesteps=160, episode_length=10, num_envs=4, batch_size=2,
         num_minibatches=2, unroll_length=5, num_updates_per_batch=1, num_evals=1,

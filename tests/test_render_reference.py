@@ -91,7 +91,9 @@ def _task_names() -> list[str]:
         from rzjax import tasks
     except ImportError:
         return []
-    return list(tasks.names()) if hasattr(tasks, "names") else []
+    from rzjax.tasks.base import MjxTask
+
+    return tasks.names(MjxTask)
 
 
 @pytest.mark.parametrize("name", _task_names())

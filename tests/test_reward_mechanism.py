@@ -9,7 +9,7 @@ import pytest
 from brax.envs.wrappers import training as brax_training
 
 from rzjax.reward import RewardZero, RewardZeroConfig, strip_reward_zero
-from rzjax.reward.toy import PointMass
+from rzjax.tasks.point_mass import PointMass
 
 N = 4
 

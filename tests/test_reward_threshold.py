@@ -12,8 +12,8 @@ from rzjax.callbacks import potential_text, threshold_text
 from rzjax.reward import RewardZero, RewardZeroConfig, shaping
 from rzjax.reward.calibration import measure_span, span_of_potentials
 from rzjax.reward.potentials import clip_direct_potential
-from rzjax.reward.toy import PointMass
 from rzjax.reward.wrapper import EPISODE_STAT_KEYS
+from rzjax.tasks.point_mass import PointMass
 
 # CLIP-direct's range (the synthetic potential): start -0.15, goal +0.05.
 START, GOAL = -0.15, 0.05
@@ -171,11 +171,11 @@ def test_logged_episode_stats_match_numpy():
 def test_reference_states_of_push_cube_are_its_start_and_goal():
     from brax.envs.base import State
 
-    from rzjax import registry
+    from rzjax import tasks
     from rzjax.completion import episode_store
     from rzjax.completion.reference import reference_states
 
-    env = registry.make("push_cube")
+    env = tasks.make("push_cube")
     start, goal = reference_states("push_cube", env)
 
     def progress(data):
@@ -184,7 +184,7 @@ def test_reference_states_of_push_cube_are_its_start_and_goal():
 
     assert start.qpos.shape[0] == goal.qpos.shape[0] == 1  # the paper set: one episode
     assert progress(start) < 0.05 and progress(goal) >= 0.97
-    changed = registry.make("push_cube", terminate_on_success=True)
+    changed = tasks.make("push_cube", terminate_on_success=True)
     with pytest.raises(episode_store.StaleEpisodesError):
         reference_states("push_cube", changed)
     with pytest.raises(episode_store.MissingEpisodesError, match="completion-sense tasks"):

@@ -10,7 +10,7 @@ from fake_embedder import FakeEmbedder
 from rzjax.reward import METRIC_KEYS, RewardZero, RewardZeroConfig
 from rzjax.reward.potentials import clip_direct_potential
 from rzjax.reward.shaping import completion_reward
-from rzjax.reward.toy import PointMass
+from rzjax.tasks.point_mass import PointMass
 
 N = 4
 

@@ -21,7 +21,7 @@ from rzjax.reward import (
     UnshapedEval,
 )
 from rzjax.reward.config import ORACLE_LABEL
-from rzjax.reward.toy import PointMass
+from rzjax.tasks.point_mass import PointMass
 
 N = 4
 # beta, tau and weight chosen so the shaped return is far from the env's own return.

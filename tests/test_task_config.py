@@ -3,7 +3,7 @@
 import pytest
 
 import rzjax.tasks as tasks
-from rzjax.tasks.base import TaskConfig
+from rzjax.tasks.base import MjxTask, TaskConfig
 from rzjax.tasks.push_cube import PushCube
 from rzjax.tasks.stack_cube import StackCubeConfig
 
@@ -24,7 +24,7 @@ from rzjax.tasks.stack_cube import StackCubeConfig
 def test_every_task_config_checks_its_time_steps(fields, message):
     with pytest.raises(ValueError, match=message):
         TaskConfig(**fields)
-    for name in tasks.names():  # the subclasses run the same checks (before their own)
+    for name in tasks.names(MjxTask):  # the subclasses run the same checks (before their own)
         with pytest.raises(ValueError, match=message):
             type(tasks.default_config(name))(**fields)
 
@@ -37,7 +37,7 @@ def test_valid_time_steps_give_whole_substeps():
 
 
 def test_task_declares_and_checks_its_config_class():
-    for name in tasks.names():
+    for name in tasks.names(MjxTask):
         cls = tasks.task_class(name)
         assert issubclass(cls.config_class, TaskConfig) and cls.config_class is not TaskConfig
     with pytest.raises(TypeError, match="PushCube needs a PushCubeConfig, got StackCubeConfig"):

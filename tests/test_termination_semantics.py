@@ -16,8 +16,8 @@ from brax.envs.wrappers import training as brax_training
 from brax.training.agents.ppo.losses import compute_gae
 
 from rzjax import tasks
-from rzjax.reward.toy import PointMass
 from rzjax.tasks.base import TaskConfig, episode_done
+from rzjax.tasks.point_mass import PointMass
 
 GAMMA = 0.8  # push_cube's discount
 STEPS = 40

@@ -6,7 +6,7 @@ Tiny CPU runs of the point_mass toy (Euler physics): a few seconds of compile ea
 import pytest
 from brax.training.agents.ppo import train as ppo_train
 
-from rzjax import brax_compat, registry
+from rzjax import brax_compat, tasks
 from rzjax.experiment import Callback, RunInfo, experiment
 from rzjax.train import train
 
@@ -28,7 +28,7 @@ def test_brax_calls_policy_params_fn_before_progress_fn_at_every_epoch():
     training metrics (no episode/ keys) follows with the same step; the training-episode
     metrics arrive through progress_fn while the epoch runs, before its policy_params_fn."""
     brax_compat.install()
-    ppo = registry.ppo_config("point_mass", num_timesteps=600, **TINY)
+    ppo = tasks.ppo_config("point_mass", num_timesteps=600, **TINY)
     events = []
 
     def progress_fn(step, metrics):
@@ -39,7 +39,7 @@ def test_brax_calls_policy_params_fn_before_progress_fn_at_every_epoch():
         events.append(("params", int(step)))
 
     ppo_train.train(
-        registry.make("point_mass"),
+        tasks.make("point_mass"),
         **ppo.brax_kwargs(),
         episode_length=50,
         network_factory=ppo.network_factory(),

@@ -8,7 +8,7 @@ import typing
 import numpy as np
 import pytest
 
-from rzjax import clip, train_cli, validate
+from rzjax import clip, tasks, train_cli, validate
 from rzjax.clip.config import CLIPConfig
 from rzjax.completion import cli as completion_cli
 from rzjax.completion.benchmark import BenchConfig
@@ -16,12 +16,11 @@ from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
 from rzjax.render.options import RenderOptions
 from rzjax.reward.config import RewardZeroConfig
-from rzjax.tasks import registry as task_registry
 from rzjax.validate import ConfigError, ConfigTypeError
 
 
 def _task_configs():
-    return [type(task_registry.default_config(n)) for n in task_registry.names()]
+    return [type(tasks.default_config(n)) for n in tasks.names()]
 
 
 def _all_rules(cls) -> dict:
@@ -119,8 +118,8 @@ def test_every_numeric_or_text_field_states_its_range(cls):
     (lambda: BenchConfig(baselines=(("push_cube", " \t"),)), "baselines="),
     (lambda: BenchConfig(tasks=("push_cube",), baselines=(("no_such", "a cube"),)), "no_such"),
     (lambda: BenchConfig(alphas=(1.5,)), "alphas=(1.5,)"),
-    (lambda: task_registry.make("push_cube", cube_half_size=-0.02), "cube_half_size=-0.02"),
-    (lambda: task_registry.make("anymal_reach", goal_x_range=(3.0, 2.0)), "low <= high"),
+    (lambda: tasks.make("push_cube", cube_half_size=-0.02), "cube_half_size=-0.02"),
+    (lambda: tasks.make("anymal_reach", goal_x_range=(3.0, 2.0)), "low <= high"),
 ])
 def test_bad_values_are_one_line_naming_field_value_and_rule(make, names):
     with pytest.raises(ConfigError) as e:
@@ -139,15 +138,13 @@ def test_task_overrides_are_checked_when_the_experiment_is_built():
 
 def test_unknown_keys_are_refused_one_way_everywhere():
     """One check (validate.check_known) for task overrides, PPO fields and CLIP config keys."""
-    from rzjax import registry
-
     expect = r"unknown {} \['bogus'\]{}; valid: [a-z_]+, "
     with pytest.raises(ValueError, match=expect.format(r"override\(s\)", " for task 'push_cube'")):
-        task_registry.make("push_cube", bogus=1)
+        tasks.make("push_cube", bogus=1)
     with pytest.raises(ValueError, match=expect.format(r"override\(s\)", " for task 'push_cube'")):
-        registry.check_overrides("push_cube", {"bogus": 1})
+        tasks.make_config("push_cube", bogus=1)
     with pytest.raises(ValueError, match=expect.format(r"PPO field\(s\)", "")):
-        registry.ppo_config("push_cube", bogus=1)
+        tasks.ppo_config("push_cube", bogus=1)
     with pytest.raises(ValueError, match=expect.format("CLIPConfig keys", "")):
         CLIPConfig.from_dict({**clip.get_config("tiny").to_dict(), "bogus": 1})
     validate.check_known(["a"], {"a", "b"}, "thing")  # known: nothing raised
@@ -167,7 +164,7 @@ def test_values_are_normalised_as_they_pass():
 
 def test_reward_zero_goal_is_checked_whatever_the_potential():
     from rzjax.reward import RewardZero
-    from rzjax.reward.toy import PointMass
+    from rzjax.tasks.point_mass import PointMass
 
     env = PointMass(physics="euler")
     for goal in (123, "", "\x01\x02", ["ok", "  "]):

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from rzjax.experiment import RunInfo, TrainResult, experiment
-from rzjax.reward.toy import PointMass
+from rzjax.tasks.point_mass import PointMass
 
 ROWS = [{"step": 0.0, "eval/success_once": 0.0}, {"step": 100.0, "eval/success_once": 0.5,
                                                    "training/total_loss": 1.5}]

@@ -177,7 +177,9 @@ def task_names(items) -> list[str]:
 def _validate(a: argparse.Namespace) -> dict:
     """Every flag checked up front (before any model or task loads) -> BenchConfig fields."""
     import rzjax.tasks as tasks
+    from rzjax.tasks.base import MjxTask
 
+    valid = tasks.names(MjxTask)  # the tasks with oracles (not the point_mass toy)
     if a.num_seeds is not None and a.num_seeds < 2:
         raise UsageError(
             f"--num-seeds {a.num_seeds}: the seeded variant needs at least 2 episodes per task; "
@@ -213,7 +215,7 @@ def _validate(a: argparse.Namespace) -> dict:
             except validate.ConfigError as e:
                 raise UsageError(str(e)) from None
     names = task_names(a.tasks)
-    unknown = [t for t in names if t not in tasks.names()]
+    unknown = [t for t in names if t not in valid]
     if unknown or not names:
         raise UsageError(f"--tasks: unknown {unknown or 'empty'}; valid: {','.join(TASK_ORDER)}")
     baselines = []
@@ -222,7 +224,7 @@ def _validate(a: argparse.Namespace) -> dict:
             raise UsageError(f"--baseline-prompt expects TASK=SENTENCE, got {item!r}")
         t, s = (x.strip() for x in item.split("=", 1))
         if t not in names:
-            known = "not a task" if t not in tasks.names() else "not among --tasks"
+            known = "not a task" if t not in valid else "not among --tasks"
             raise UsageError(f"--baseline-prompt {item!r}: {t!r} is {known}; give TASK=SENTENCE "
                              f"for one of {','.join(names)}")
         if not validate.is_sentence(s):

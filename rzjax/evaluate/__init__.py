@@ -17,10 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rzjax import quiet_imports
-
-with quiet_imports.quiet():  # brax imports mujoco.mjx, which prints optional-backend notices
-    from brax.envs.wrappers import training as brax_training
+from rzjax.rollout import episode_length, policy_rollout
 
 # Evaluation keys: PRNGKey(offset + the run's seed), so re-evaluating the final parameters with
 # the run's episode count reproduces final.json exactly.
@@ -42,21 +39,11 @@ def make_evaluator(
     env: Any, make_policy: Callable, num_envs: int, episode_length: int
 ) -> Callable[[Any, jax.Array], dict[str, jnp.ndarray]]:
     """A jitted ``(params, key) -> per-episode stats [num_envs]`` for a Brax PPO policy."""
-    venv = brax_training.VmapWrapper(env)
+    rollout = policy_rollout(env, make_policy, num_envs, episode_length,
+                             lambda state: (state.metrics["success"], state.reward))
 
     def run(params, key):
-        policy = make_policy(params, deterministic=True)
-        key_reset, key_act = jax.random.split(key)
-        state = venv.reset(jax.random.split(key_reset, num_envs))
-
-        def body(carry, _):
-            state, k = carry
-            k, k_act = jax.random.split(k)
-            action, _ = policy(state.obs, k_act)
-            state = venv.step(state, action)
-            return (state, k), (state.metrics["success"], state.reward)
-
-        _, (success, reward) = jax.lax.scan(body, (state, key_act), None, length=episode_length)
+        _, (success, reward) = rollout(params, key)
         return episode_stats(success, reward)
 
     return jax.jit(run)
@@ -81,7 +68,6 @@ def evaluate_policy(loaded: Any, episodes: int, seed: int | None = None) -> dict
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an int >= 1")
     seed = loaded.config.seed if seed is None else seed
-    length = int(getattr(loaded.env, "episode_length", 50))
-    run = make_evaluator(loaded.env, loaded.make_policy, episodes, length)
+    run = make_evaluator(loaded.env, loaded.make_policy, episodes, episode_length(loaded.env))
     stats = summarize(run(loaded.params, jax.random.PRNGKey(FINAL_EVAL_KEY_OFFSET + seed)))
     return {**stats, "eval_envs": episodes}

@@ -15,7 +15,7 @@ from typing import Any
 
 from rzjax.experiment import Callback, ExperimentConfig, RunInfo, TrainResult
 
-__all__ = ["NonFiniteTrainingError", "make_env", "train"]
+__all__ = ["NonFiniteTrainingError", "train"]
 
 # Brax's episode logger repeats the loss metrics; rows keep them under training/ only.
 _LOSS_KEYS = {"total_loss", "policy_loss", "v_loss", "entropy_loss", "kl_mean", "learning_rate"}
@@ -23,15 +23,6 @@ _LOSS_KEYS = {"total_loss", "policy_loss", "v_loss", "entropy_loss", "kl_mean", 
 
 class NonFiniteTrainingError(FloatingPointError):
     """PPO produced a non-finite loss or parameters; the run stops before saving them."""
-
-
-def make_env(config: ExperimentConfig | str, **overrides):
-    """The Brax env of a config (task + overrides) or of an env name (``rzjax.registry``)."""
-    from rzjax import registry
-
-    if isinstance(config, ExperimentConfig):
-        return registry.make(config.task, **dict(config.task_overrides))
-    return registry.make(config, **overrides)
 
 
 def _check_finite(tree: Any, what: str, step: int) -> None:
@@ -174,7 +165,7 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     """
     import jax
 
-    from rzjax import brax_compat, quiet_imports
+    from rzjax import brax_compat, quiet_imports, rollout, tasks
 
     with quiet_imports.quiet():  # mujoco.mjx's import notices (via brax)
         from brax.training.agents.ppo import train as ppo_train
@@ -186,11 +177,11 @@ def train(config: ExperimentConfig, callbacks: Sequence[Callback] = (), *, env: 
     if jax.process_index() > 0:  # multi-host: process 0 alone evaluates, logs and checkpoints
         callbacks = ()
         config = config.replace(evaluate=False)
-    env = env if env is not None else make_env(config)
+    env = env if env is not None else tasks.make(config.task, **dict(config.task_overrides))
     ppo = config.ppo
     devices = min(config.max_devices or jax.local_device_count(), jax.local_device_count())
     ppo.validate(devices * jax.process_count())
-    episode_length = int(getattr(env, "episode_length", 50))
+    episode_length = rollout.episode_length(env)
     reward_kwargs = {}
     label, built, random_weights = describe(None), None, False
     if config.reward is not None:

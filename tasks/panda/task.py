@@ -26,17 +26,51 @@ poses), never in ``info``, so Brax's ``AutoResetWrapper`` restores it correctly.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import mujoco
 from brax.envs.base import State
 from mujoco import mjx
 
+from rzjax import validate
 from rzjax.tasks import scene
-from rzjax.tasks.base import MjxTask, episode_done, nan_guard
+from rzjax.tasks.base import MjxTask, TaskConfig, episode_done, nan_guard
 from rzjax.tasks.panda import grasp, mjcf, robot
 
-__all__ = ["PandaTask"]
+__all__ = ["PandaConfig", "PandaCubeConfig", "PandaTask"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PandaConfig(TaskConfig):
+    """Settings of every Panda task: MJX's Newton iterations (``solver()`` hands the MJX solver
+    settings to the model)."""
+
+    solver_iterations: int = 4
+
+    RULES = {"solver_iterations": validate.at_least(1)}
+
+    def solver(self) -> dict[str, Any]:
+        """The ``scene.set_solver`` keywords of this config (the rest keep that one's defaults)."""
+        return {"sim_dt": self.sim_dt, "iterations": self.solver_iterations}
+
+
+@dataclasses.dataclass(frozen=True)
+class PandaCubeConfig(PandaConfig):
+    """The cube tasks' settings (push_cube, stack_cube): a 0.01 s physics step, and MJX's
+    line-search iterations and friction cone besides its Newton iterations."""
+
+    sim_dt: float = 0.01
+    ls_iterations: int = 4
+    cone: str = "elliptic"
+
+    RULES = {"ls_iterations": validate.at_least(1), "cone": validate.one_of(scene.CONES)}
+
+    def solver(self) -> dict[str, Any]:
+        """The ``scene.set_solver`` keywords of this config."""
+        return {**super().solver(), "ls_iterations": self.ls_iterations, "cone": self.cone}
 
 
 class PandaTask(MjxTask):
@@ -44,6 +78,7 @@ class PandaTask(MjxTask):
     ``terms``, ``_extra_obs`` and ``progress`` and set ``reward_terms`` and ``max_dense``
     (and ``stiff_grip`` for a model with capsule pads and stiff contacts)."""
 
+    config_class: type[PandaConfig] = PandaConfig
     reward_terms: tuple[str, ...] = ()
     max_dense: float = 1.0
     stiff_grip: bool = False
@@ -78,9 +113,10 @@ class PandaTask(MjxTask):
         raise NotImplementedError
 
     # -- model building ---------------------------------------------------------------------
-    def _new_spec(self, **solver) -> mujoco.MjSpec:
-        """The Panda spec the task's model starts from (``mjcf.new_panda_spec``)."""
-        return mjcf.new_panda_spec(stiff_grip=self.stiff_grip, **solver)
+    def _new_spec(self) -> mujoco.MjSpec:
+        """The Panda spec the task's model starts from (``mjcf.new_panda_spec``), with the
+        config's solver settings (``PandaConfig.solver``)."""
+        return mjcf.new_panda_spec(stiff_grip=self.stiff_grip, **self._config.solver())
 
     def _set_contacts(self, spec: mujoco.MjSpec, pairs: list[tuple[str, str, float]]) -> None:
         """Make ``pairs`` the only collisions (stiff contacts in a stiff-grip model)."""

@@ -1,17 +1,27 @@
-"""A small stand-in task for the CLI, docs and CPU benchmarks: an MJX point mass.
+"""The point_mass toy of the env table (``rzjax.tasks.make("point_mass")``): an MJX point mass.
 
-``PointMass`` is a plain Brax env (not an rzjax task) with its own pure render function: it is
-also the worked example of wrapping a non-rzjax Brax env, and the ``point_mass`` entry of
-``rzjax.registry`` (``python -m rzjax.train --task point_mass``).
+A small stand-in for the CLI, docs, tests and CPU benchmarks. ``PointMass`` is a plain Brax
+env (not an ``MjxTask``) with its own pure render function, so it is also the worked example of
+wrapping an env of your own. Like every env of the table it is built from a frozen config
+(``PointMassConfig``), and its ``episode_length`` is that config's field.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
+
+from rzjax import validate
+
+__all__ = ["PHYSICS", "PointMass", "PointMassConfig"]
+
+# "mjx": mjx.step; "euler": the same dynamics integrated in closed form (compiles in seconds).
+PHYSICS = ("mjx", "euler")
 
 _XML = """
 <mujoco model="point_mass">
@@ -31,32 +41,50 @@ _XML = """
 """
 
 
-class PointMass(Env):
-    """Push a point mass from near the origin to ``target``; 5 physics substeps per step.
+@dataclasses.dataclass(frozen=True)
+class PointMassConfig:
+    """The toy's settings: its target, physics and episode."""
 
+    target: tuple[float, float] = (0.3, 0.0)  # metres, in the plane
+    n_substeps: int = 5  # physics steps per control step
+    physics: str = "mjx"  # one of PHYSICS
+    # As in the rzjax tasks, success ends the episode only when this is True (Brax PPO
+    # bootstraps nothing after such a ``done``).
+    terminate_on_success: bool = False
+    episode_length: int = 50  # control steps per episode
+
+    RULES = {
+        "target": validate.ANY,  # any point of the plane (the render shows [-0.4, 0.4]^2)
+        "n_substeps": validate.at_least(1),
+        "physics": validate.one_of(PHYSICS),
+        "episode_length": validate.at_least(1),
+    }
+
+    def __post_init__(self):
+        validate.check_fields(self, self.RULES)
+
+
+class PointMass(Env):
+    """Push a point mass from near the origin to ``config.target`` (5 physics substeps a step).
+
+    ``PointMass(config)`` or ``PointMass(**fields)`` (keyword overrides of ``PointMassConfig``).
     ``physics="mjx"`` steps with ``mjx.step``; ``physics="euler"`` integrates the same dynamics
     (mass 0.1, damping 2) analytically inside the ``mjx.Data``, which compiles in a fraction of
-    the time (CPU tests). As in the rzjax tasks, success ends the episode only with
-    ``terminate_on_success=True`` (Brax PPO bootstraps nothing after such a ``done``);
-    ``episode_length`` control steps make an episode (``--set task.episode_length=N``).
+    the time (CPU tests; the env table builds the toy with it).
     """
 
     goal = "the dot is at the right edge of the image"
+    config_class = PointMassConfig
 
-    def __init__(self, target=(0.3, 0.0), n_substeps: int = 5, physics: str = "mjx",
-                 terminate_on_success: bool = False, episode_length: int = 50):
-        if physics not in ("mjx", "euler"):
-            raise ValueError(f"physics={physics!r}; valid: 'mjx', 'euler'")
-        if isinstance(episode_length, bool) or not isinstance(episode_length, int) \
-                or episode_length < 1:
-            raise ValueError(f"episode_length={episode_length!r} must be an int >= 1")
-        self._episode_length = episode_length
+    def __init__(self, config: PointMassConfig | None = None, **overrides):
+        config = dataclasses.replace(config or PointMassConfig(), **overrides)
+        self._config = config
         self._mj_model = mujoco.MjModel.from_xml_string(_XML)
         self._mjx_model = mjx.put_model(self._mj_model, impl="jax")
-        self._target = jnp.asarray(target, jnp.float32)
-        self._n_substeps = n_substeps
-        self._physics = physics
-        self._terminate_on_success = terminate_on_success
+        self._target = jnp.asarray(config.target, jnp.float32)
+        self._n_substeps = config.n_substeps
+        self._physics = config.physics
+        self._terminate_on_success = config.terminate_on_success
 
     def _substep(self, _, d: mjx.Data) -> mjx.Data:
         if self._physics == "mjx":
@@ -66,9 +94,14 @@ class PointMass(Env):
         return d.replace(qvel=qvel, qpos=d.qpos + dt * qvel, time=d.time + dt)
 
     @property
+    def config(self) -> PointMassConfig:
+        """The toy's frozen configuration."""
+        return self._config
+
+    @property
     def episode_length(self) -> int:
-        """Control steps per episode."""
-        return self._episode_length
+        """Control steps per episode (``config.episode_length``)."""
+        return self._config.episode_length
 
     @property
     def observation_size(self) -> int:
