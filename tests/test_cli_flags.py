@@ -87,7 +87,7 @@ def test_every_config_field_is_settable_with_one_syntax():
     ("ppo.gae_lambd=0.9", "PPOConfig has no field 'gae_lambd'"),
     ("ppo.num_envs=eight", "ppo.num_envs='eight': expected int"),
     ("reward.shadows=1", "expected bool"),
-    ("task.episode_lenght=10", "no setting 'episode_lenght'"),
+    ("task.episode_lenght=10", "PointMassConfig has no field 'episode_lenght'"),
     ("critic.lr=1", "expected task.FIELD=VALUE"),
     ("ppo.num_envs", "expected task.FIELD=VALUE"),
 ])

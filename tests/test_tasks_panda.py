@@ -198,3 +198,34 @@ def test_look_at_conversion():
 
 def test_camera_fovy_in_degrees(model):
     assert model.cam_fovy[model.camera("cam").id] == pytest.approx(math.degrees(1.0))
+
+
+def test_the_panda_solver_settings_are_written_once_and_reach_the_model():
+    """PandaConfig (Newton iterations) and PandaCubeConfig (also line search and friction cone)
+    declare the solver fields and their rules once; a task's config only sets its values, keeps
+    its field order (the stored episodes' fingerprint reads it) and its model steps with them."""
+    import dataclasses
+
+    from rzjax import tasks
+    from rzjax.tasks.panda.task import PandaConfig, PandaCubeConfig
+
+    cones = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
+             "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+    expected = {  # timestep, Newton, line search, cone (set_solver's defaults where not a field)
+        "push_cube": (0.01, 4, 4, "elliptic"), "stack_cube": (0.01, 10, 8, "pyramidal"),
+        "peg_insertion": (0.005, 8, 8, "pyramidal"), "open_drawer": (0.005, 4, 8, "pyramidal")}
+    for name, (dt, newton, ls, cone) in expected.items():
+        config = tasks.default_config(name)
+        cls = type(config)
+        assert issubclass(cls, PandaCubeConfig if name.endswith("_cube") else PandaConfig)
+        assert not vars(cls)["RULES"].keys() & {"solver_iterations", "ls_iterations", "cone"}
+        fields = [f.name for f in dataclasses.fields(cls)]
+        cube = ["ls_iterations", "cone"] if name.endswith("_cube") else []
+        assert fields[6:7 + len(cube)] == ["solver_iterations", *cube], name  # after TaskConfig's
+        opt = tasks.make(name).mj_model.opt
+        assert (opt.timestep, opt.iterations, opt.ls_iterations, opt.cone) == (
+            dt, newton, ls, cones[cone]), name
+    with pytest.raises(ValueError, match="StackCubeConfig.cone='soft': must be one of"):
+        tasks.make_config("stack_cube", cone="soft")
+    with pytest.raises(ValueError, match="OpenDrawerConfig.solver_iterations=0: must be an int"):
+        tasks.make_config("open_drawer", solver_iterations=0)
