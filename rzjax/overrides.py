@@ -1,7 +1,7 @@
 """One override syntax for every config field: ``SCOPE.FIELD=VALUE``.
 
-Scopes: ``ppo`` (``PPOConfig``), ``task`` (the task's frozen config, e.g. ``episode_length``;
-the point_mass toy's keyword arguments) and ``reward`` (``RewardZeroConfig``). A value is a
+Scopes: ``ppo`` (``PPOConfig``), ``task`` (the env's frozen config, e.g. ``episode_length``)
+and ``reward`` (``RewardZeroConfig``). A value is a
 Python literal (``3e-4``, ``100``, ``(64, 64)``, ``None``, ``'text'``), ``true``/``false``, or
 else plain text. ``python -m rzjax.train --set ppo.gae_lambda=0.95`` and bench/learning.py's
 ``--variant NAME:ppo.gae_lambda=0.95,reward.beta=0.5`` both parse with this module;

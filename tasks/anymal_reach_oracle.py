@@ -30,6 +30,7 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rzjax.tasks import anymal
 from rzjax.tasks.base import Oracle, State
@@ -40,9 +41,10 @@ __all__ = ["GaitParams", "gait_action", "oracle"]
 # foot 0.519 m/rad fore-aft, HAA 0.512 m/rad sideways.
 _HFE_M_PER_RAD = 0.519
 _HAA_M_PER_RAD = 0.512
-_FRONT = jnp.array([1.0, 1.0, -1.0, -1.0])  # legs in anymal.LEGS order: LF, RF, LH, RH
-_LEFT = jnp.array([1.0, -1.0, 1.0, -1.0])
-_PHASE = jnp.array([0.0, 0.5, 0.75, 0.25])
+# numpy, not jnp: a jnp array made at import would start JAX's backends (and claim a GPU)
+_FRONT = np.array([1.0, 1.0, -1.0, -1.0], np.float32)  # legs in anymal.LEGS order: LF, RF, LH, RH
+_LEFT = np.array([1.0, -1.0, 1.0, -1.0], np.float32)
+_PHASE = np.array([0.0, 0.5, 0.75, 0.25], np.float32)
 
 
 @dataclasses.dataclass(frozen=True)

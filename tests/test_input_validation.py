@@ -332,15 +332,19 @@ def test_filtered_stdout_drops_only_the_warp_notices(capsys):
 
 
 def test_import_has_no_side_effects():
-    """Importing rzjax (library, tasks, CLI modules) neither hooks imports nor patches jax;
-    handing the reward to Brax's trainer (ppo_kwargs) restores device_put_replicated."""
+    """Importing rzjax (library, tasks, CLI modules) neither hooks imports, patches jax nor
+    starts JAX's backends (XLA would read its flags then, and a GPU be claimed); handing the
+    reward to Brax's trainer (ppo_kwargs) restores device_put_replicated."""
     code = textwrap.dedent("""
         import sys, jax
+        from jax._src import xla_bridge
         patched = hasattr(jax, "device_put_replicated")
         import rzjax, rzjax.train, rzjax.train_cli, rzjax.reward, rzjax.tasks, rzjax.callbacks
+        import rzjax.evaluate, rzjax.rollout, rzjax.videos
         ours = [f for f in sys.meta_path if type(f).__module__.startswith("rzjax")]
         assert not ours, ours
         assert hasattr(jax, "device_put_replicated") == patched
+        assert not xla_bridge.backends_are_initialized()
         print("imported")
         from rzjax.reward import RewardZero, RewardZeroConfig
         from rzjax.tasks.point_mass import PointMass
