@@ -175,8 +175,10 @@ def _train_all(args, configs: list[ExperimentConfig], clip, last: LastCheckpoint
     import jax
 
     from rzjax import clip as rzclip
+    from rzjax import tasks
     from rzjax import train as tr
     from rzjax.reward.config import REWARD_MODES, describe
+    from rzjax.tasks.base import MjxTask
 
     first = configs[0]
     out = args.out or f"runs/{first.task}"
@@ -190,14 +192,16 @@ def _train_all(args, configs: list[ExperimentConfig], clip, last: LastCheckpoint
     for line in settings_lines(configs[-1]):
         print(line)
     ppo = first.ppo
-    if jax.default_backend() == "cpu" and first.task != "point_mass" and ppo.num_envs > CPU_ENVS:
+    env = tasks.make(first.task, **dict(first.task_overrides))
+    # MJX physics and rendering are slow on a CPU; the toy (not an MjxTask) is quick
+    mjx_on_cpu = jax.default_backend() == "cpu" and isinstance(env, MjxTask)
+    if mjx_on_cpu and ppo.num_envs > CPU_ENVS:
         print(f"note: training {first.task} with {ppo.num_envs} envs on a CPU: MJX on a CPU "
               f"gets no faster per env step with more envs; use a GPU, or try --num-envs 8 "
               f"--steps 512 (docs/training.md, Training without a GPU)", file=sys.stderr)
-    env = tr.make_env(first)
     starts = _prepare_folders(args, out, configs, env, clip_label)
     print(f"watch it: tensorboard --logdir {out}")
-    video_size = _video_size(args, configs, clip)
+    video_size = _video_size(args, configs, clip, mjx_on_cpu)
     lead = jax.process_index() == 0
     results: dict[str, list] = {m: [] for m in modes_run}
     for config, (folder, start) in zip(configs, starts, strict=True):
@@ -248,10 +252,8 @@ def _prepare_folders(args, out: str, configs: list[ExperimentConfig], env, clip_
     return starts
 
 
-def _video_size(args, configs: list[ExperimentConfig], clip) -> int | None:
+def _video_size(args, configs: list[ExperimentConfig], clip, mjx_on_cpu: bool) -> int | None:
     """``--video-size``, else the frame size CLIP sees; a note when filming is slow here."""
-    import jax
-
     from rzjax.videos import frame_settings
 
     first, size = configs[0], args.video_size
@@ -259,8 +261,7 @@ def _video_size(args, configs: list[ExperimentConfig], clip) -> int | None:
     if size is None and clip is not None and clip_run is not None:  # what CLIP sees
         size = clip_run.reward.resolution or clip.config.image_size
     side = frame_settings(first.reward, size)[0]
-    if (jax.default_backend() == "cpu" and first.task != "point_mass" and not args.no_video
-            and side > CPU_VIDEO_SIDE):
+    if mjx_on_cpu and not args.no_video and side > CPU_VIDEO_SIDE:
         print(f"note: the end-of-run video renders {args.video_episodes} episodes at {side} px: "
               f"minutes on a CPU (docs/training.md); --video-size 64 or --no-video for less",
               file=sys.stderr)
