@@ -137,7 +137,7 @@ def test_videos(tmp_path, plant, name):
 
 
 def test_episode_store(tmp_path, plant):
-    from rzjax.completion import episode_store as es
+    from rzjax.completion import episodes as es
 
     plant(tmp_path, "frames.npz")
     es.write_npz(tmp_path / "frames.npz", {"a": np.arange(3)})

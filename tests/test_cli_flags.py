@@ -114,7 +114,12 @@ def test_bench_variants_use_the_same_parser():
 
 def test_flag_names_mean_the_same_in_every_command():
     from rzjax import evaluate_cli
-    from rzjax.completion import cli as completion_cli
+
+    sys.path.insert(0, "bench")
+    try:
+        import completion_sense as completion_cli
+    finally:
+        sys.path.remove("bench")
 
     train = train_cli.build_parser()
     evaluate = evaluate_cli.build_parser()

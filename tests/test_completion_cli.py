@@ -1,9 +1,18 @@
 """Bad flags of bench/completion_sense.py: one line on stderr naming the problem and the fix,
 a non-zero exit code, a traceback only with --debug / RZJAX_DEBUG=1 (fast: nothing loads)."""
 
+import sys
+from pathlib import Path
+
 import pytest
 
-from rzjax.completion.cli import UsageError, build_parser, compilation_cache_dir, main
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from completion_sense import (  # noqa: E402  (bench/ is not a package)
+    UsageError,
+    build_parser,
+    compilation_cache_dir,
+    main,
+)
 
 
 def error_lines(capsys):
@@ -95,3 +104,52 @@ def test_compilation_cache_is_off_unless_asked():
     assert where(["--compilation-cache", "/d"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) == "/d"
     assert where(["--no-compilation-cache"], {"JAX_COMPILATION_CACHE_DIR": "/j"}) is None
     assert where([], {}) is None
+
+
+def test_the_live_episodes_hint_follows_the_error_type(monkeypatch, capsys):
+    """Stored episodes that cannot serve (missing, stale) offer --live-episodes whatever their
+    message says; an oracle that never succeeds does not."""
+    import completion_sense
+
+    from rzjax.completion.episodes import MissingEpisodesError, StaleEpisodesError
+    from rzjax.completion.rollout import NoSuccessError
+
+    for error, hint in ((StaleEpisodesError("made for another model"), True),
+                        (MissingEpisodesError("no file at x"), True),
+                        (NoSuccessError("push_cube: 0 of 4 succeeded; regenerate"), False)):
+        def fail(a, error=error):
+            raise error
+
+        monkeypatch.setattr(completion_sense, "_run", fail)
+        code, lines = run([], capsys)
+        assert code == 1 and len(lines) == 1 and lines[0].startswith(f"error: {error}"), lines
+        assert lines[0].endswith(" (or pass --live-episodes)") == hint, lines
+
+
+def test_check_episodes_exits_1_only_when_the_states_changed(monkeypatch, tmp_path, capsys):
+    import numpy as np
+
+    from rzjax.completion import episodes, rollout
+
+    def entry(seed):
+        return dict(fingerprint="f", rejected=[], episodes=[
+            dict(seed=seed, states={"qpos": np.full((4, 2), float(seed))})])
+
+    stored = tmp_path / "paper_episodes.npz"
+    episodes.write_store(stored, {"push_cube": entry(0)})
+    calls, rolled = [], {}
+
+    def regenerate(path, tasks, *, write, log):  # the rollout: minutes of MJX compile
+        calls.append((path, tasks, write))
+        return rolled
+
+    monkeypatch.setattr(rollout, "regenerate", regenerate)
+    argv = ["--check-episodes", "--tasks", "push_cube", "--episodes-file", str(stored)]
+    for seed, code in ((0, 0), (1, 1)):
+        rolled["push_cube"] = entry(seed)
+        assert main(argv) == code
+    assert calls == [(stored, ["push_cube"], False)] * 2  # --check writes nothing
+    code, lines = run(["--check-episodes", "--tasks", "push_cube,nope"], capsys)
+    assert code == 2 and len(lines) == 1 and "['nope'] are not paper tasks" in lines[0], lines
+    code, lines = run(["--check-episodes", "--regenerate-episodes"], capsys)
+    assert code == 2 and "not allowed with" in lines[0], lines

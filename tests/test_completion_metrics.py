@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from rzjax.completion import metrics as m_
-from rzjax.completion import metrics as s_
+from rzjax.completion import evaluator as m_
 
 C4 = [0.0, 0.33, 0.66, 1.0]
 
@@ -21,16 +20,15 @@ def test_rising_sequence_scores_perfectly():
 def test_epsilon_boundary_is_strict():
     # rewards 0.001 (== eps: not a hit), 0.0015 (hit), 0 (tie: neither hit nor rising)
     phi = [0.0, 0.001, 0.0025, 0.0025]
-    np.testing.assert_array_equal(m_.forward_transition_hits(phi), [False, True, False])
     m = m_.episode_metrics(C4, phi)
     assert m.fta_hits == 1 and not m.monotonic
     assert m.rising_fraction == pytest.approx(2 / 3)  # 0.001 > 0 rises although it misses eps
     assert m.jump  # 0.0025 > 0.001
     # ranks of phi with a tie: [1, 2, 3.5, 3.5] -> rho = 4.5 / sqrt(5 * 4.5) = 3 / sqrt(10)
     assert m.rho == pytest.approx(3 / math.sqrt(10))
-    assert not m_.jump_positive([0.0, 0.0005, 0.0008, 0.001])  # exactly eps
-    assert m_.jump_positive([0.0, 0.0005, 0.0008, 0.0010001])
-    assert m_.forward_transition_hits([0.0, 0.0015], eps=0.002).tolist() == [False]
+    assert not m_.episode_metrics(C4, [0.0, 0.0005, 0.0008, 0.001]).jump  # exactly eps
+    assert m_.episode_metrics(C4, [0.0, 0.0005, 0.0008, 0.0010001]).jump
+    assert m_.episode_metrics([0.0, 1.0], [0.0, 0.0015], eps=0.002).fta_hits == 0
 
 
 def test_decreasing_sequence():
@@ -80,35 +78,42 @@ def test_counts_sum_like_the_paper_table():
         m_.episode_metrics(C4, [0.2, 0.1, 0.15, 0.25]),  # 2 hits, J+
         m_.episode_metrics(C4, [0.5, 0.5, 0.5, 0.5]),  # 0, rho undefined
     ]
-    c = s_.counts(eps)
-    assert (c.fta_hits, c.n_transitions, c.jump, c.mono, c.n_episodes) == (5, 9, 2, 1, 3)
-    assert c.rising_fraction == pytest.approx((1 + 2 / 3 + 0) / 3)
-    assert c.rho == pytest.approx((1.0 + 0.4) / 2) and c.rho_undefined == 1
+    c = m_.counts(eps)
+    assert [c[k] for k in ("fta_hits", "n_transitions", "jump", "mono", "n_episodes")] == [
+        5, 9, 2, 1, 3]
+    assert c["rising"] == pytest.approx((1 + 2 / 3 + 0) / 3)
+    assert c["rho"] == pytest.approx((1.0 + 0.4) / 2) and c["rho_undefined"] == 1
+    with pytest.raises(ValueError, match="at least one episode"):
+        m_.counts([])
 
 
 def test_bootstrap_ci():
-    lo, hi = s_.bootstrap_mean_ci(np.full(10, 0.7))
+    lo, hi = m_.bootstrap_mean_ci(np.full(10, 0.7))
     assert lo == pytest.approx(0.7) and hi == pytest.approx(0.7)
     # constant within equal-size strata: stratified resampling has zero variance
     vals = np.array([0.0] * 5 + [1.0] * 5)
-    lo, hi = s_.bootstrap_mean_ci(vals, ["a"] * 5 + ["b"] * 5)
+    lo, hi = m_.bootstrap_mean_ci(vals, ["a"] * 5 + ["b"] * 5)
     assert lo == pytest.approx(0.5) and hi == pytest.approx(0.5)
-    lo, hi = s_.bootstrap_mean_ci(vals, n_boot=4000, seed=1)  # unstratified: wide, around 0.5
+    lo, hi = m_.bootstrap_mean_ci(vals, n_boot=4000, seed=1)  # unstratified: wide, around 0.5
     assert lo < 0.5 < hi and hi - lo > 0.3
-    lo, hi = s_.bootstrap_mean_ci(np.array([1.0, np.nan, 3.0]))  # NaNs dropped
+    lo, hi = m_.bootstrap_mean_ci(np.array([1.0, np.nan, 3.0]))  # NaNs dropped
     assert 1.0 <= lo <= hi <= 3.0
     with pytest.raises(ValueError, match="strata length"):
-        s_.bootstrap_mean_ci(vals, ["a"])
+        m_.bootstrap_mean_ci(vals, ["a"])
 
 
 def test_seeded_summary():
     eps = [
         m_.episode_metrics(C4, p) for p in ([0, 1, 2, 3], [3, 2, 1, 0], [0, 1, 2, 3], [0, 2, 1, 3])
     ]
-    s = s_.seeded_summary(eps, ["a", "a", "b", "b"], n_boot=500)
-    assert s["fta"].mean == pytest.approx((1 + 0 + 1 + 2 / 3) / 4)
-    assert s["jump"].mean == pytest.approx(0.75)
-    assert s["mono"].mean == pytest.approx(0.5) and s["mono"].std == pytest.approx(
+    strata = ["a", "a", "b", "b"]
+    s = {name: m_.summarise(np.array([value(m) for m in eps]), strata, n_boot=500)
+         for name, value in m_.METRICS.items()}
+    assert s["fta"]["mean"] == pytest.approx((1 + 0 + 1 + 2 / 3) / 4)
+    assert s["jump"]["mean"] == pytest.approx(0.75) and s["jump"]["n"] == 4
+    assert s["mono"]["mean"] == pytest.approx(0.5) and s["mono"]["std"] == pytest.approx(
         np.std([1, 0, 1, 0], ddof=1)
     )
-    assert s["rho"].ci_low <= s["rho"].mean <= s["rho"].ci_high
+    assert s["rho"]["ci_low"] <= s["rho"]["mean"] <= s["rho"]["ci_high"]
+    with pytest.raises(ValueError, match="strata labels"):
+        m_.summarise(np.zeros(3), strata)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from brax.envs.base import State
 
-from rzjax.completion.benchmark import BenchConfig, run_benchmark
+from rzjax.completion import BenchConfig, run_benchmark
 from rzjax.completion.episodes import TaskHandle, collect_episodes
 from rzjax.completion.report import FILES, write_figures, write_tables
 from rzjax.completion.rollout import make_rollout
@@ -243,7 +243,7 @@ def test_caption_method_is_pluggable(tmp_path):
 
 def test_cache_key_follows_task_and_oracle_code():
     """Cached episodes must be re-rolled when the task or oracle code changes."""
-    from rzjax.completion.episode_store import code_digest
+    from rzjax.completion.episodes import code_digest
     from rzjax.tasks import open_drawer, open_drawer_oracle, push_cube
 
     a = code_digest(*open_drawer.OpenDrawer.__mro__, open_drawer_oracle.oracle)

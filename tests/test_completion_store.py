@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from rzjax.completion import episode_store as store
-from rzjax.completion.benchmark import BenchConfig
+from rzjax.completion import BenchConfig
+from rzjax.completion import episodes as store
 from rzjax.completion.episodes import TaskHandle, paper_fingerprint
 
 

@@ -15,9 +15,8 @@ import pytest
 from brax.envs.base import State
 from mujoco import mjx
 
-from rzjax.completion import episode_store as store
-from rzjax.completion import paper
-from rzjax.completion.benchmark import BenchConfig, run_benchmark
+from rzjax.completion import BenchConfig, paper, run_benchmark
+from rzjax.completion import episodes as store
 from rzjax.completion.episodes import (
     default_task_loader,
     paper_fingerprint,

@@ -12,10 +12,9 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = (("rzjax", "rzjax"), ("tasks", "rzjax.tasks"))  # folder -> package (pyproject.toml)
 
 # Circles still there, each an item of its own: the env tables (rzjax.registry and
-# tasks/registry.py), completion/'s evaluator and metrics, the reward wrapper and RewardZero.
+# tasks/registry.py), the reward wrapper and RewardZero.
 KNOWN_CIRCLES = [
     {"rzjax.registry", "rzjax.tasks", "rzjax.tasks.registry"},
-    {"rzjax.completion.benchmark", "rzjax.completion.evaluator", "rzjax.completion.metrics"},
     # Type names only (TYPE_CHECKING) and one lazy call: the env wrapper and the span
     # calibration take the RewardZero value that builds them.
     {"rzjax.reward.calibration", "rzjax.reward.reward_zero", "rzjax.reward.wrapper"},
@@ -23,9 +22,10 @@ KNOWN_CIRCLES = [
 # The command lines: scripts on top of the library (rzjax.cli is what they share).
 CLI_MODULES = {
     "rzjax.train_cli", "rzjax.train_flags", "rzjax.train.__main__", "rzjax.evaluate_cli",
-    "rzjax.evaluate.__main__", "rzjax.clip.convert", "rzjax.completion.cli",
-    "rzjax.completion.episodes_cli",
+    "rzjax.evaluate.__main__", "rzjax.clip.convert",
 }
+# rzjax.completion's modules top to bottom, as its docstring lists them ("" = the package).
+COMPLETION_LAYERS = ("report", "", "evaluator", "rollout", "episodes", "paper")
 
 
 def _modules() -> dict[str, pathlib.Path]:
@@ -134,8 +134,16 @@ def test_the_library_draws_in_no_command_line():
     assert parsers <= CLI_MODULES | {"rzjax.cli"}, parsers - CLI_MODULES
 
 
-@pytest.mark.parametrize("command", ["rzjax.train", "rzjax.evaluate", "rzjax.clip.convert",
-                                     "rzjax.completion.episodes_cli"])
+def test_completion_modules_import_only_the_ones_below():
+    graph = _graph()
+    names = ["rzjax.completion" + (f".{m}" if m else "") for m in COMPLETION_LAYERS]
+    assert {n for n in graph if n.startswith("rzjax.completion")} == set(names)
+    for i, name in enumerate(names):
+        inside = {d for d in graph[name] if d.startswith("rzjax.completion")}
+        assert inside <= set(names[i + 1 :]), (name, sorted(inside - set(names[i + 1 :])))
+
+
+@pytest.mark.parametrize("command", ["rzjax.train", "rzjax.evaluate", "rzjax.clip.convert"])
 def test_each_command_still_runs_as_python_m(command, monkeypatch, capsys):
     """``python -m <command> --help``, in this process (runpy runs a package's __main__)."""
     monkeypatch.setattr(sys, "argv", [command, "--help"])

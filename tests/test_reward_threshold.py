@@ -172,8 +172,8 @@ def test_reference_states_of_push_cube_are_its_start_and_goal():
     from brax.envs.base import State
 
     from rzjax import registry
-    from rzjax.completion import episode_store
-    from rzjax.completion.reference import reference_states
+    from rzjax.completion import episodes
+    from rzjax.completion.episodes import reference_states
 
     env = registry.make("push_cube")
     start, goal = reference_states("push_cube", env)
@@ -185,7 +185,7 @@ def test_reference_states_of_push_cube_are_its_start_and_goal():
     assert start.qpos.shape[0] == goal.qpos.shape[0] == 1  # the paper set: one episode
     assert progress(start) < 0.05 and progress(goal) >= 0.97
     changed = registry.make("push_cube", terminate_on_success=True)
-    with pytest.raises(episode_store.StaleEpisodesError):
+    with pytest.raises(episodes.StaleEpisodesError):
         reference_states("push_cube", changed)
-    with pytest.raises(episode_store.MissingEpisodesError, match="completion-sense tasks"):
+    with pytest.raises(episodes.MissingEpisodesError, match="completion-sense tasks"):
         reference_states("point_mass", PointMass())

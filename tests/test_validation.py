@@ -3,21 +3,25 @@ naming the field, the value and what it allows; from the command lines the same 
 for the train CLI) before anything is written."""
 
 import dataclasses
+import sys
 import typing
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rzjax import clip, train_cli, validate
 from rzjax.clip.config import CLIPConfig
-from rzjax.completion import cli as completion_cli
-from rzjax.completion.benchmark import BenchConfig
+from rzjax.completion import BenchConfig
 from rzjax.experiment import ExperimentConfig
 from rzjax.ppo_config import PPOConfig
 from rzjax.render.options import RenderOptions
 from rzjax.reward.config import RewardZeroConfig
 from rzjax.tasks import registry as task_registry
 from rzjax.validate import ConfigError, ConfigTypeError
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+import completion_sense as completion_cli  # noqa: E402  (bench/ is not a package)
 
 
 def _task_configs():
@@ -26,14 +30,14 @@ def _task_configs():
 
 def _all_rules(cls) -> dict:
     import rzjax.clip.config as clip_cfg
-    import rzjax.completion.benchmark as bench
+    import rzjax.completion as bench
     import rzjax.experiment as exp
     import rzjax.ppo_config as ppo_cfg
     import rzjax.render.options as render_opts
     import rzjax.reward.config as rz_cfg
 
     tables = {RewardZeroConfig: rz_cfg.RULES, PPOConfig: ppo_cfg.RULES, ExperimentConfig: exp.RULES,
-              CLIPConfig: clip_cfg.RULES, BenchConfig: bench._RULES,
+              CLIPConfig: clip_cfg.RULES, BenchConfig: bench.RULES,
               RenderOptions: render_opts.RULES}
     if cls in tables:
         return tables[cls]

@@ -1,47 +1,61 @@
-"""Benchmark episodes: keyframes of successful oracle rollouts, live or from the stored states.
+"""Benchmark episodes: what one is, the tasks they come from, and the stored paper episodes.
 
-Live: ``collect_episodes`` rolls the task's oracle out in MJX (``rollout.make_rollout``, one
-vmapped jit per task) and renders the keyframes; minutes of XLA compile on a CPU, cached per
-task+seed under ``<out>/cache``. Stored: ``stored_episodes`` renders the paper episodes from the
-keyframe states shipped with rzjax (``episode_store``), seconds on a CPU. The stored file is
-made by ``regenerate`` (``python -m rzjax.completion.episodes_cli --regenerate``), which rolls
-them out live.
+An ``Episode`` holds the keyframes of one successful oracle rollout at nominal completion
+stages. Live episodes are rolled out in MJX by ``rollout.collect_episodes`` (minutes of XLA
+compile on a CPU); the paper's six come from keyframe *states* shipped with rzjax
+(``stored_episodes``, seconds on a CPU), which ``rollout.regenerate`` writes.
+
+The shipped file (``rzjax/assets/completion/paper_episodes.npz``, package data, ``.npz`` of plain
+arrays, no pickles) keeps per keyframe the physical state (``STATE_FIELDS``) and the kinematics
+the rollout recorded (``POSE_FIELDS``, what the renderer reads), so rendering them reproduces the
+rollout's frames exactly at any resolution without running physics. Each task's entry carries a
+fingerprint of the task's MuJoCo model, config, goal and the keyframe rules; a task that no
+longer matches is refused as stale. ``reference_states`` gives training the same states.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import time
+import inspect
+import sys
 from collections.abc import Callable, Mapping, Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
-from rzjax.completion import episode_store as store
+from rzjax.atomic import atomic_path
 from rzjax.completion import paper
-from rzjax.completion.rollout import END_TOL, make_rollout, render_keyframes
 
-__all__ = [
-    "CACHE_VERSION",
-    "Episode",
-    "NoSuccessError",
-    "TaskHandle",
-    "collect_episodes",
-    "default_task_loader",
-    "paper_fingerprint",
-    "regenerate",
-    "stored_episodes",
-    "task_fingerprint",
-]
+__all__ = ["CACHE_VERSION", "END_TOL", "FORMAT", "POSE_FIELDS", "STATE_FIELDS", "Episode",
+           "MissingEpisodesError", "StaleEpisodesError", "TaskHandle", "compare",
+           "default_store_path", "default_task_loader", "paper_fingerprint", "read_npz",
+           "read_store", "reference_states", "stored_episodes", "task_fingerprint", "write_npz",
+           "write_store"]
 
 CACHE_VERSION = "v1"  # bump when rollout/keyframe semantics change (invalidates both caches)
+END_TOL = 0.03  # the 100 % keyframe needs progress >= 1 - END_TOL (and success)
+FORMAT = "rzjax-completion-paper-episodes/1"  # bump when the file layout changes
+REGENERATE_COMMAND = "python bench/completion_sense.py --regenerate-episodes"
+UNCHANGED = "unchanged"  # what ``compare`` says of an entry equal to the stored one
+
+# The physical state of a keyframe: enough for mujoco.mj_forward to rebuild everything else.
+STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat", "time")
+# Kinematics as the rollout recorded them. After mjx.step these come from the last substep's
+# *start* (MuJoCo integrates after computing them), so a fresh forward of ``qpos`` would move
+# every frame by one substep; the stored poses keep the frames identical to the rollout's.
+POSE_FIELDS = ("xpos", "xmat", "geom_xpos", "geom_xmat", "cam_xpos", "cam_xmat")
 
 
-class NoSuccessError(RuntimeError):
-    """Too few oracle rollouts of a task succeeded."""
+class MissingEpisodesError(FileNotFoundError):
+    """The paper-episode file, or a task's entry in it, does not exist."""
+
+
+class StaleEpisodesError(RuntimeError):
+    """The stored episodes were generated for another task model, config or keyframe rule."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,7 +80,6 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
 
     env = tasks.make(name)
     orc = oracle(env)
-    n_steps = int(env.episode_length)
     return TaskHandle(
         name=name,
         env=env,
@@ -74,8 +87,8 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
         render_fn=env.render_fn(height, width),
         goal=env.goal,
         camera=env.camera,
-        n_steps=n_steps,
-        config_repr=f"{env.config!r} code {store.code_digest(*type(env).__mro__, orc.act)}",
+        n_steps=int(env.episode_length),
+        config_repr=f"{env.config!r} code {code_digest(*type(env).__mro__, orc.act)}",
         fingerprint=task_fingerprint(name, env),
     )
 
@@ -88,7 +101,7 @@ def task_fingerprint(name: str, env: Any) -> str:
     stored states (the tests check them against the task's progress and a fresh rollout).
     """
     parts = (name, env.goal, env.camera, _model_config_repr(env.config), int(env.episode_length))
-    key = repr((*parts, store.model_digest(env.mj_model)))
+    key = repr((*parts, model_digest(env.mj_model)))
     return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
@@ -111,17 +124,56 @@ def _model_config_repr(config: Any) -> str:
 def paper_fingerprint(handle: TaskHandle) -> str:
     """What stored paper episodes of ``handle`` must match: the task and the keyframe rules."""
     if handle.fingerprint is None:
-        raise store.MissingEpisodesError(
+        raise MissingEpisodesError(
             f"task {handle.name!r} has no fingerprint (a custom TaskHandle), so no stored "
             "episodes apply; roll its episodes out live (BenchConfig(paper_episodes='rollout'))"
         )
-    return stored_fingerprint(handle.fingerprint)
+    return _stored_fingerprint(handle.fingerprint)
 
 
-def stored_fingerprint(task_fp: str) -> str:
-    """The paper episodes' fingerprint of a task with ``task_fingerprint`` ``task_fp``."""
+def _stored_fingerprint(task_fp: str) -> str:
     key = repr((CACHE_VERSION, task_fp, paper.PAPER_STAGES, END_TOL))
     return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+def model_digest(mj_model: Any) -> str:
+    """Digest of every number and name a compiled ``mujoco.MjModel`` holds.
+
+    Floats are rounded to 1e-6 first, so the last-bit noise a different CPU may leave in
+    compiled quantities (mesh inertias) does not read as a changed model.
+    """
+    h = hashlib.sha1()
+    for key, value in _model_items(mj_model, ""):
+        arr = np.asarray(value)
+        if arr.dtype.kind in "fc":
+            arr = np.round(arr.astype(np.float64), 6) + 0.0  # + 0.0: -0.0 and 0.0 hash alike
+        h.update(key.encode())
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()[:16]
+
+
+# MjModel.opt (physics), .vis (scene), .stat and the structs nested in .vis.
+_STRUCTS = ("opt", "vis", "stat", "global_", "headlight", "map", "quality", "scale")
+
+
+def _model_items(obj: Any, prefix: str, depth: int = 0):
+    """(dotted name, value) of the arrays and numbers of ``obj`` and its option structs."""
+    for name in sorted(n for n in dir(obj) if not n.startswith("_")):
+        value = getattr(obj, name)
+        if isinstance(value, np.ndarray | int | float | bytes) and not isinstance(value, bool):
+            yield prefix + name, value
+        elif depth < 2 and name in _STRUCTS:
+            yield from _model_items(value, f"{prefix}{name}.", depth + 1)
+
+
+def code_digest(*objects: Any) -> str:
+    """Digest of the source modules of ``objects`` (a task class, its oracle), so cached
+    episodes are re-rolled when the task or oracle code changes, not only its config."""
+    h = hashlib.sha1()
+    modules = {getattr(inspect.getmodule(o), "__name__", "") for o in objects}
+    for name in sorted(m for m in modules if m.startswith("rzjax")):  # not builtins / brax
+        h.update(inspect.getsource(sys.modules[name]).encode())
+    return h.hexdigest()[:12]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,8 +192,11 @@ class Episode:
     trace: np.ndarray  # float32[T+1] progress at every step
     success: bool
     success_step: int
-    # Per field of episode_store.STATE_FIELDS + POSE_FIELDS, [K, ...]; None from the frame cache.
+    # Per field of STATE_FIELDS + POSE_FIELDS, [K, ...]; None from the frame cache.
     states: Mapping[str, np.ndarray] | None = None
+    # float32[K, D] embeddings of the keyframes and their captions (evaluator.embed_episodes).
+    image_emb: np.ndarray | None = None
+    caption_emb: np.ndarray | None = None
 
     @property
     def valid(self) -> bool:
@@ -165,160 +220,149 @@ class Episode:
     def at_stages(self, stages: Sequence[float]) -> Episode:
         """The sub-episode at ``stages`` (each must be one of ``self.stages``)."""
         ix = self.stage_indices(stages)
+        keyed = ("stages", "frames", "progress", "steps", "reached", "image_emb", "caption_emb")
+        sliced = {k: None if getattr(self, k) is None else getattr(self, k)[ix] for k in keyed}
         states = None if self.states is None else {k: v[ix] for k, v in self.states.items()}
-        return dataclasses.replace(
-            self,
-            stages=self.stages[ix],
-            frames=self.frames[ix],
-            progress=self.progress[ix],
-            steps=self.steps[ix],
-            reached=self.reached[ix],
-            states=states,
+        return dataclasses.replace(self, states=states, **sliced)
+
+    @classmethod
+    def from_arrays(cls, z: Mapping[str, np.ndarray], **extra: Any) -> Episode:
+        """An episode from the arrays of a frame-cache file or a stored entry (+ ``extra``)."""
+        scalars = dict(
+            seed=int(z["seed"]), success=bool(z["success"]), success_step=int(z["success_step"])
         )
+        scalars.update({k: str(z[k]) for k in ("task", "goal", "camera") if k in z})
+        arrays = {k: z[k] for k in EPISODE_ARRAYS if k in z}
+        arrays["stages"] = arrays["stages"].astype(np.float64)
+        return cls(**{**scalars, **arrays, **extra})
 
 
-_SCALARS = ("task", "seed", "goal", "camera", "success", "success_step")
-_ARRAYS = ("stages", "frames", "progress", "steps", "reached", "trace")
+EPISODE_ARRAYS = ("stages", "frames", "progress", "steps", "reached", "trace")
 # What the stored file keeps of an episode besides its states (the task gives goal and camera).
-_STORED = ("seed", "success", "success_step", "stages", "progress", "steps", "reached", "trace")
+STORED_FIELDS = ("seed", "success", "success_step", "stages", "progress", "steps", "reached",
+                 "trace")
 
 
-def _cache_path(cache_dir: Path, handle: TaskHandle, seed: int, stages: np.ndarray, hw) -> Path:
-    key = (CACHE_VERSION, handle.config_repr, handle.n_steps, stages.round(6).tolist(), hw)
-    return store.frame_cache_path(cache_dir, handle.name, seed, key)
+def renderer(handle: TaskHandle) -> Callable[[Any], np.ndarray]:
+    """``[K, ...] mjx.Data -> uint8[K, H, W, 3]`` frames by ``handle.render_fn``, checked."""
+    # lax.map, not vmap: the same frames (bit for bit), and XLA compiles the renderer for one
+    # frame, ~1.5x faster on a CPU (the renderer's compile dominates the stored-episode path).
+    render = jax.jit(lambda d: jax.lax.map(handle.render_fn, d))
 
+    def frames(data: Any) -> np.ndarray:
+        out = np.asarray(render(data))
+        if out.dtype != np.uint8 or out.ndim != 4 or out.shape[-1] != 3:
+            raise ValueError(f"{handle.name}: render_fn must return uint8[H, W, 3], got "
+                             f"{out.dtype} {out.shape[1:]}")
+        return out
 
-def _from_arrays(z: Mapping[str, np.ndarray], **extra: Any) -> Episode:
-    """An ``Episode`` from the arrays of a cache file or a stored entry (+ ``extra`` fields)."""
-    scalars = dict(
-        seed=int(z["seed"]), success=bool(z["success"]), success_step=int(z["success_step"])
-    )
-    scalars.update({k: str(z[k]) for k in ("task", "goal", "camera") if k in z})
-    arrays = {k: z[k] for k in _ARRAYS if k in z}
-    arrays["stages"] = arrays["stages"].astype(np.float64)
-    return Episode(**{**scalars, **arrays, **extra})
-
-
-class _Compiled:
-    """One task's jitted rollout and renderer, built once per ``collect_episodes`` call.
-
-    ``jax.jit`` caches on function identity, so rebuilding the closures every round would
-    recompile the whole MJX rollout (minutes on CPU) for each batch of retried seeds.
-    """
-
-    def __init__(self, handle: TaskHandle, stages: np.ndarray):
-        run = make_rollout(handle.env, handle.oracle, stages, handle.n_steps)
-        self.rollout = jax.jit(jax.vmap(run))
-        self.render = _renderer(handle)
-
-
-def _renderer(handle: TaskHandle) -> Callable[[Any], jax.Array]:
-    return jax.jit(lambda d: render_keyframes(handle.render_fn, d))
-
-
-def _frames(handle: TaskHandle, render: Callable, data: Any) -> np.ndarray:
-    frames = np.asarray(render(data))
-    if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
-        raise ValueError(
-            f"{handle.name}: render_fn must return uint8[H, W, 3], got {frames.dtype} "
-            f"{frames.shape[1:]}"
-        )
     return frames
 
 
-def _states(data: Any) -> dict[str, np.ndarray] | None:
-    """The stored-state fields of a [K, ...] ``mjx.Data`` (None for a non-MJX env's data)."""
-    fields = store.STATE_FIELDS + store.POSE_FIELDS
-    if not all(hasattr(data, f) for f in fields):
-        return None
-    return {f: np.asarray(getattr(data, f)) for f in fields}
+def default_store_path() -> Path:
+    """The shipped paper-episode file inside the installed ``rzjax.assets`` package."""
+    return Path(str(resources.files("rzjax.assets"))) / "completion" / "paper_episodes.npz"
 
 
-def _roll(handle, compiled: _Compiled, seeds: Sequence[int], stages, pad_to: int) -> list[Episode]:
-    """Roll out ``seeds`` in one vmapped jit (padded to ``pad_to``: one compiled shape)."""
-    padded = list(seeds) + [seeds[-1]] * max(0, pad_to - len(seeds))
-    rngs = jax.vmap(jax.random.PRNGKey)(np.asarray(padded, dtype=np.uint32))
-    res = compiled.rollout(rngs)
-    out = []
-    for i, seed in enumerate(seeds):
-        data_i = jax.tree_util.tree_map(lambda x, i=i: x[i], res.keyframe_data)
-        out.append(
-            Episode(
-                task=handle.name,
-                seed=int(seed),
-                goal=handle.goal,
-                camera=handle.camera,
-                stages=stages.astype(np.float64),
-                frames=_frames(handle, compiled.render, data_i),
-                progress=np.asarray(res.keyframe_progress[i]),
-                steps=np.asarray(res.keyframe_step[i]),
-                reached=np.asarray(res.reached[i]),
-                trace=np.asarray(res.progress[i]),
-                success=bool(res.success[i]),
-                success_step=int(res.success_step[i]),
-                states=_states(data_i),
-            )
-        )
-    return out
+def write_npz(path: Path, arrays: Mapping[str, Any]) -> Path:
+    """Write ``arrays`` to ``path`` atomically (temporary file + rename), compressed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:  # unique per writer: parallel processes never mix files
+        np.savez_compressed(tmp, **dict(arrays))
+    return path
 
 
-def collect_episodes(
-    handle: TaskHandle,
-    n_valid: int,
-    stages: Sequence[float],
-    *,
-    cache_dir: Path | None,
-    hw: tuple[int, int] = (224, 224),
-    first_seed: int = 0,
-    max_attempts: int | None = None,
-    batch: int | None = None,
-    log: Callable[[str], None] = print,
-) -> tuple[list[Episode], list[Episode]]:
-    """The first ``n_valid`` successful episodes over seeds ``first_seed, first_seed+1, ...``.
+def read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of an ``.npz`` file (no pickles)."""
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
 
-    Returns ``(valid, rejected)``. Episodes are cached per task+seed under ``cache_dir`` so a
-    rerun (e.g. with another CLIP model) skips physics and rendering. Raises
-    ``NoSuccessError`` if fewer than ``n_valid`` of ``max_attempts`` seeds (default
-    ``2 * n_valid``, at least ``n_valid + 2``) succeed. Seeds are rolled ``batch`` (default
-    ``n_valid``) at a time in one vmapped, compiled rollout.
+
+def write_store(path: Path, tasks: Mapping[str, Mapping[str, Any]]) -> Path:
+    """Write the paper-episode file: ``tasks[name]`` holds ``fingerprint``, ``rejected`` and
+    ``episodes`` (a list of dicts of arrays, ``states`` a dict of per-field [K, ...] arrays).
+
+    Entries of other tasks already in the file are kept, so one task can be regenerated alone.
     """
-    st = np.asarray(sorted(set(float(s) for s in stages)), dtype=np.float64)
-    batch = batch or n_valid  # every round rolls this many seeds, so XLA compiles one shape
-    max_attempts = max_attempts if max_attempts is not None else max(2 * n_valid, n_valid + 2)
-    valid: list[Episode] = []
-    rejected: list[Episode] = []
-    seed = first_seed
-    compiled = None
-    while len(valid) < n_valid:
-        if seed - first_seed >= max_attempts:
-            raise NoSuccessError(
-                f"{handle.name}: only {len(valid)} of {max_attempts} oracle rollouts (seeds "
-                f"{first_seed}..{seed - 1}) succeeded, {n_valid} needed; rejected seeds: "
-                f"{[e.seed for e in rejected]} (max progress "
-                f"{[round(float(e.trace.max()), 3) for e in rejected]})"
-            )
-        want = min(batch, first_seed + max_attempts - seed)
-        seeds = list(range(seed, seed + want))
-        seed += want
-        cached, missing = {}, []
-        for s in seeds:
-            path = _cache_path(cache_dir, handle, s, st, hw) if cache_dir else None
-            if path is not None and path.is_file():
-                cached[s] = _from_arrays(store.read_npz(path))
-            else:
-                missing.append(s)
-        if missing:
-            t0 = time.perf_counter()
-            compiled = compiled or _Compiled(handle, st)
-            for ep in _roll(handle, compiled, missing, st, pad_to=batch):
-                cached[ep.seed] = ep
-                if cache_dir is not None:
-                    path = _cache_path(cache_dir, handle, ep.seed, st, hw)
-                    store.write_npz(path, {k: getattr(ep, k) for k in _SCALARS + _ARRAYS})
-            log(f"  {handle.name}: rolled out seeds {missing} in {time.perf_counter() - t0:.1f}s")
-        for s in seeds:
-            (valid if cached[s].valid else rejected).append(cached[s])
-    return valid[:n_valid], rejected
+    flat: dict[str, Any] = {}
+    if Path(path).is_file():
+        old = read_npz(path)
+        if str(old.get("format", "")) == FORMAT:
+            flat = {k: v for k, v in old.items() if "/" in k and k.split("/")[0] not in tasks}
+    flat["format"] = np.asarray(FORMAT)
+    for name, entry in tasks.items():
+        flat[f"{name}/fingerprint"] = np.asarray(entry["fingerprint"])
+        flat[f"{name}/rejected"] = np.asarray(entry["rejected"], np.int64)
+        flat[f"{name}/n_episodes"] = np.asarray(len(entry["episodes"]))
+        for i, ep in enumerate(entry["episodes"]):
+            for key, value in ep.items():
+                if key == "states":
+                    for field, arr in value.items():
+                        flat[f"{name}/{i}/states/{field}"] = np.asarray(arr)
+                else:
+                    flat[f"{name}/{i}/{key}"] = np.asarray(value)
+    return write_npz(path, flat)
+
+
+def read_store(path: Path, name: str, fingerprint: str) -> dict[str, Any]:
+    """Task ``name``'s entry of the paper-episode file, checked against ``fingerprint``.
+
+    Raises ``MissingEpisodesError`` (no file, or no entry for the task) or
+    ``StaleEpisodesError`` (the entry was made for another model/config), each naming the fix.
+    """
+    path = Path(path)
+    fix = f"regenerate it with `{REGENERATE_COMMAND}` (minutes on a CPU)"
+    if not path.is_file():
+        raise MissingEpisodesError(f"no stored paper episodes at {path}; {fix}")
+    flat = read_npz(path)
+    if str(flat.get("format", "")) != FORMAT:
+        raise StaleEpisodesError(
+            f"{path} has format {str(flat.get('format', '?'))!r}, this rzjax reads {FORMAT!r}; "
+            f"{fix}"
+        )
+    if f"{name}/fingerprint" not in flat:
+        stored = sorted({k.split("/")[0] for k in flat if "/" in k})
+        raise MissingEpisodesError(
+            f"{path} has no paper episodes of task {name!r} (it has {stored}); {fix}"
+        )
+    if str(flat[f"{name}/fingerprint"]) != fingerprint:
+        raise StaleEpisodesError(
+            f"the stored paper episodes of {name!r} in {path} were generated for another task "
+            f"model, config or keyframe rule (fingerprint {str(flat[f'{name}/fingerprint'])}, "
+            f"the task now gives {fingerprint}); {fix}"
+        )
+    episodes = []
+    for i in range(int(flat[f"{name}/n_episodes"])):
+        pre = f"{name}/{i}/"
+        ep = {
+            k[len(pre) :]: v for k, v in flat.items() if k.startswith(pre) and "/states/" not in k
+        }
+        ep["states"] = {
+            k[len(pre + "states/") :]: v for k, v in flat.items() if k.startswith(pre + "states/")
+        }
+        episodes.append(ep)
+    return {
+        "fingerprint": fingerprint,
+        "rejected": flat[f"{name}/rejected"].tolist(),
+        "episodes": episodes,
+    }
+
+
+def compare(path: Path, name: str, new: Mapping[str, Any]) -> str:
+    """How a new entry of task ``name`` differs from the stored one (a phrase for the log;
+    ``UNCHANGED`` when it does not)."""
+    try:
+        old = read_store(path, name, new["fingerprint"])
+    except (MissingEpisodesError, StaleEpisodesError) as e:
+        return f"no comparable stored entry ({type(e).__name__})"
+    if [int(e["seed"]) for e in old["episodes"]] != [int(e["seed"]) for e in new["episodes"]]:
+        return "CHANGED: other seeds"
+    worst = max(
+        float(np.max(np.abs(np.asarray(a["states"]["qpos"]) - b["states"]["qpos"])))
+        for a, b in zip(old["episodes"], new["episodes"], strict=True)
+    )
+    return UNCHANGED if worst == 0.0 else f"CHANGED: max |delta qpos| {worst:.2e}"
 
 
 def keyframe_data(env: Any, states: Mapping[str, np.ndarray]) -> Any:
@@ -338,51 +382,38 @@ def stored_episodes(
     handle: TaskHandle, path: Path | None = None
 ) -> tuple[list[Episode], list[int]]:
     """The stored paper episodes of ``handle``'s task rendered by its ``render_fn``, and the
-    seeds rejected before them; raises if they are missing or stale (see ``episode_store``)."""
-    path = path or store.default_store_path()
-    entry = store.read_store(path, handle.name, paper_fingerprint(handle))
-    render = _renderer(handle)
+    seeds rejected before them; raises if they are missing or stale (``read_store``)."""
+    entry = read_store(path or default_store_path(), handle.name, paper_fingerprint(handle))
+    frames = renderer(handle)
     out = []
     for z in entry["episodes"]:
-        frames = _frames(handle, render, keyframe_data(handle.env, z["states"]))
         extra = dict(task=handle.name, goal=handle.goal, camera=handle.camera)
-        out.append(_from_arrays(z, frames=frames, states=dict(z["states"]), **extra))
+        out.append(Episode.from_arrays(z, frames=frames(keyframe_data(handle.env, z["states"])),
+                                       states=dict(z["states"]), **extra))
     return out, entry["rejected"]
 
 
-def regenerate(
-    path: Path | None = None,
-    tasks: Sequence[str] = paper.TASK_ORDER,
-    *,
-    write: bool = True,
-    log: Callable[[str], None] = print,
-) -> dict[str, dict]:
-    """Roll the paper episodes out live and (``write``) store their keyframe states.
+def reference_states(name: str, env: Any, path: Path | None = None) -> tuple[Any, Any]:
+    """(start, goal) ``mjx.Data`` batches of task ``name``'s stored paper episodes.
 
-    Checks that rendering the stored states reproduces the rollout's frames exactly, and logs
-    per task whether the new states differ from those already stored.
+    A relative completion threshold (``RewardZeroConfig(tau_mode="relative")``) needs the
+    potential's rise from an episode's start to its goal; for the benchmark's tasks it is
+    measured on the episodes the benchmark scores: their 0 % keyframe (the reset state) and
+    their 100 % keyframe (success, progress >= 0.97), rendered later by the reward's own render
+    function, so the frames match the training frames. ``env`` is the task as trained; episodes
+    stored for another model or config are refused (``StaleEpisodesError``), as is a task
+    without stored episodes (``MissingEpisodesError``).
     """
-    path = Path(path or store.default_store_path())
-    entries = {}
-    for name in tasks:
-        handle = default_task_loader(name)
-        n = paper.episodes_per_task([name])[name]
-        valid, rejected = collect_episodes(handle, n, paper.PAPER_STAGES, cache_dir=None, log=log)
-        render = _renderer(handle)
-        for ep in valid:
-            again = _frames(handle, render, keyframe_data(handle.env, ep.states))
-            if not np.array_equal(again, ep.frames):
-                raise RuntimeError(
-                    f"{name} seed {ep.seed}: frames rendered from the stored fields differ from "
-                    f"the rollout's; episode_store.POSE_FIELDS misses a field render_fn reads"
-                )
-        entries[name] = dict(
-            fingerprint=paper_fingerprint(handle),
-            rejected=[e.seed for e in rejected],
-            episodes=[{**{k: getattr(e, k) for k in _STORED}, "states": e.states} for e in valid],
-        )
-        log(f"{name}: seeds {[e.seed for e in valid]}, {store.compare(path, name, entries[name])}")
-    if write:
-        store.write_store(path, entries)
-        log(f"wrote {path}")
-    return entries
+    if name not in paper.TASK_ORDER:
+        raise MissingEpisodesError(
+            f"only the completion-sense tasks ({', '.join(paper.TASK_ORDER)}) have stored "
+            "episodes")
+    entry = read_store(path or default_store_path(), name,
+                       _stored_fingerprint(task_fingerprint(name, env)))
+    states = [ep["states"] for ep in entry["episodes"]]
+    fields = states[0].keys()
+
+    def pick(index: int) -> Any:
+        return keyframe_data(env, {f: np.stack([s[f][index] for s in states]) for f in fields})
+
+    return pick(0), pick(-1)

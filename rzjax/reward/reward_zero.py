@@ -198,7 +198,7 @@ class RewardZero:
                 f"tau_mode='relative' with potential={config.potential!r} needs the potential's "
                 "rise from start to goal: set tau_span, or pass reference=(start_states, "
                 "goal_states) to measure it (rzjax tasks: "
-                "rzjax.completion.reference.reference_states)")
+                "rzjax.completion.episodes.reference_states)")
         embedder = as_embedder(clip, resolve_dtype(config.clip_dtype), config.clip_attention)
         resolution = config.resolution or int(embedder.image_size)
         render = resolve_render_fn(env, render_fn, camera, resolution, config.shadows)

@@ -151,12 +151,11 @@ def _reference(config: ExperimentConfig, env: Any) -> tuple[Any, Any] | None:
     rc = config.reward
     if rc.tau_mode != "relative" or rc.tau_span is not None or not rc.uses_clip:
         return None
-    from rzjax.completion import episode_store
-    from rzjax.completion.reference import reference_states
+    from rzjax.completion import episodes
 
     try:
-        return reference_states(config.task, env)
-    except (episode_store.MissingEpisodesError, episode_store.StaleEpisodesError) as e:
+        return episodes.reference_states(config.task, env)
+    except (episodes.MissingEpisodesError, episodes.StaleEpisodesError) as e:
         raise ValueError(
             f"tau_mode='relative' needs the potential's rise from start to goal, and task "
             f"{config.task!r} has no usable stored reference episodes ({e}); set "
