@@ -15,9 +15,9 @@ import pytest
 from brax.envs.base import State
 
 from rzjax.completion import BenchConfig, run_benchmark
-from rzjax.completion.episodes import TaskHandle, collect_episodes
+from rzjax.completion.episodes import TaskHandle
 from rzjax.completion.report import FILES, write_figures, write_tables
-from rzjax.completion.rollout import make_rollout
+from rzjax.completion.rollout import NoSuccessError, collect_episodes, make_rollout
 
 
 class LineEnv:
@@ -127,7 +127,7 @@ def test_collect_caches_and_rejects(tmp_path):
     again, _ = collect_episodes(h, 3, (0, 0.5, 1), cache_dir=tmp_path, log=logs.append, batch=2)
     assert not logs  # served from the .npz cache
     np.testing.assert_array_equal(again[2].frames, valid[2].frames)
-    with pytest.raises(RuntimeError, match="succeeded"):
+    with pytest.raises(NoSuccessError, match="succeeded"):
         collect_episodes(
             handle(LineEnv(step=0.1, cap=0.5), 10),
             2,
