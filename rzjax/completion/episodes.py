@@ -81,12 +81,7 @@ def default_task_loader(name: str, height: int = 224, width: int = 224) -> TaskH
     env = tasks.make(name)
     orc = oracle(env)
     return TaskHandle(
-        name=name,
-        env=env,
-        oracle=orc,
-        render_fn=env.render_fn(height, width),
-        goal=env.goal,
-        camera=env.camera,
+        name, env, orc, env.render_fn(height, width), env.goal, env.camera,
         n_steps=int(env.episode_length),
         config_repr=f"{env.config!r} code {code_digest(*type(env).__mro__, orc.act)}",
         fingerprint=task_fingerprint(name, env),
@@ -334,19 +329,13 @@ def read_store(path: Path, name: str, fingerprint: str) -> dict[str, Any]:
         )
     episodes = []
     for i in range(int(flat[f"{name}/n_episodes"])):
-        pre = f"{name}/{i}/"
-        ep = {
-            k[len(pre) :]: v for k, v in flat.items() if k.startswith(pre) and "/states/" not in k
-        }
-        ep["states"] = {
-            k[len(pre + "states/") :]: v for k, v in flat.items() if k.startswith(pre + "states/")
-        }
+        pre, states = f"{name}/{i}/", f"{name}/{i}/states/"
+        ep = {k[len(pre) :]: v for k, v in flat.items()
+              if k.startswith(pre) and not k.startswith(states)}
+        ep["states"] = {k[len(states) :]: v for k, v in flat.items() if k.startswith(states)}
         episodes.append(ep)
-    return {
-        "fingerprint": fingerprint,
-        "rejected": flat[f"{name}/rejected"].tolist(),
-        "episodes": episodes,
-    }
+    return {"fingerprint": fingerprint, "rejected": flat[f"{name}/rejected"].tolist(),
+            "episodes": episodes}
 
 
 def compare(path: Path, name: str, new: Mapping[str, Any]) -> str:
@@ -397,12 +386,11 @@ def reference_states(name: str, env: Any, path: Path | None = None) -> tuple[Any
     """(start, goal) ``mjx.Data`` batches of task ``name``'s stored paper episodes.
 
     A relative completion threshold (``RewardZeroConfig(tau_mode="relative")``) needs the
-    potential's rise from an episode's start to its goal; for the benchmark's tasks it is
-    measured on the episodes the benchmark scores: their 0 % keyframe (the reset state) and
-    their 100 % keyframe (success, progress >= 0.97), rendered later by the reward's own render
-    function, so the frames match the training frames. ``env`` is the task as trained; episodes
-    stored for another model or config are refused (``StaleEpisodesError``), as is a task
-    without stored episodes (``MissingEpisodesError``).
+    potential's rise from start to goal, measured on the episodes the benchmark scores: their
+    0 % keyframe (the reset state) and 100 % keyframe (success, progress >= 0.97), rendered later
+    by the reward's own render function (the training frames). ``env`` is the task as trained;
+    episodes stored for another model or config are refused (``StaleEpisodesError``), as is a
+    task without stored episodes (``MissingEpisodesError``).
     """
     if name not in paper.TASK_ORDER:
         raise MissingEpisodesError(

@@ -32,7 +32,7 @@ from rzjax.reward.calibration import span_of_potentials
 __all__ = ["BASELINE_PROMPTS", "EPSILON", "METRICS", "CachedTextEmbedder", "Captioner",
            "EpisodeMetrics", "EpisodeScore", "Method", "baseline_prompt", "bonus_activation",
            "bootstrap_mean_ci", "counts", "default_methods", "embed_episodes", "episode_metrics",
-           "measure_latency", "score", "spearman", "summarise"]
+           "measure_latency", "score", "spearman", "specificity", "summarise"]
 
 EPSILON = 0.001  # the paper's FTA / J+ threshold
 
@@ -189,6 +189,13 @@ def counts(episodes: Sequence[EpisodeMetrics]) -> dict:
         rho=float(np.mean(rhos[defined])) if defined.any() else math.nan,
         rho_undefined=int((~defined).sum()),
     )
+
+
+def specificity(true: Sequence[EpisodeScore], distractor: Sequence[EpisodeScore]) -> int:
+    """Goal-specific J: episodes whose first->last reward is larger with the true goal than with
+    the distractor goal (the same episodes, scored twice)."""
+    return sum(int(a.metrics.jump_reward > b.metrics.jump_reward)
+               for a, b in zip(true, distractor, strict=True))
 
 
 def bootstrap_mean_ci(values: np.ndarray, strata: Sequence[str] | None = None, *,

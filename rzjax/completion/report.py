@@ -1,8 +1,9 @@
 """The benchmark report: its rows, report.md, CSV/JSON tables and PNG figures.
 
-Every function takes an ``evaluator.BenchResult``. The rows (paper-style counts, stratified
-bootstrap CIs, the completion bonus at the keyframes) are built here once, so the markdown and
-the CSV/JSON files show the same numbers; the paper's rows are quoted beside ours.
+Every function takes a ``rzjax.completion.BenchResult``. The rows (paper-style counts,
+stratified bootstrap CIs, the completion bonus at the keyframes) are built here once from the
+evaluator's metrics, so the markdown and the CSV/JSON files show the same numbers; the paper's
+rows are quoted beside ours.
 """
 
 from __future__ import annotations
@@ -15,14 +16,7 @@ import numpy as np
 
 from rzjax import atomic
 from rzjax.completion import BenchResult, paper
-from rzjax.completion.evaluator import (
-    METRICS,
-    EpisodeScore,
-    bonus_activation,
-    bootstrap_mean_ci,
-    counts,
-    summarise,
-)
+from rzjax.completion import evaluator as ev
 
 __all__ = ["FILES", "INERT", "bonus_rows", "counts_rows", "markdown_report", "seeded_rows",
            "write_figures", "write_tables"]
@@ -39,41 +33,35 @@ SEEDED_COLUMNS = "method metric mean std ci_low ci_high n delta_mean delta_ci_lo
 EPISODE_COLUMNS = "variant method task seed goal stage progress potential"
 INERT = 0.01  # sigma below this at the 100 % frame: the completion bonus adds (almost) nothing
 
+
 # -- rows ---------------------------------------------------------------------------------
-def counts_rows(res: BenchResult, scores: dict[str, list[EpisodeScore]]) -> list[dict]:
+def counts_rows(res: BenchResult, scores: dict[str, list[ev.EpisodeScore]]) -> list[dict]:
     """Paper-style totals per method (``evaluator.counts``) with its label and latency."""
-    return [dict(method=m.key, label=m.label, **counts([s.metrics for s in scores[m.key]]),
+    return [dict(method=m.key, label=m.label, **ev.counts([s.metrics for s in scores[m.key]]),
                  latency_ms=res.latency_s[m.key] * 1e3) for m in res.methods]
 
 
-def seeded_rows(res: BenchResult, scores: dict[str, list[EpisodeScore]]) -> list[dict]:
+def seeded_rows(res: BenchResult, scores: dict[str, list[ev.EpisodeScore]]) -> list[dict]:
     """mean/std/CI per method and metric, with the paired delta to the reference method."""
     ref = res.reference
     n_boot = res.config.n_boot
 
-    def values(rows: list[EpisodeScore], name: str) -> np.ndarray:
-        return np.array([float(METRICS[name](s.metrics)) for s in rows], dtype=np.float64)
+    def values(rows: list[ev.EpisodeScore], name: str) -> np.ndarray:
+        return np.array([float(ev.METRICS[name](s.metrics)) for s in rows], dtype=np.float64)
 
     out = []
     for m in res.methods:
         strata = [s.task for s in scores[m.key]]
-        for name in METRICS:
+        for name in ev.METRICS:
             vals = values(scores[m.key], name)
-            row = dict(method=m.key, metric=name, **summarise(vals, strata, n_boot=n_boot),
+            row = dict(method=m.key, metric=name, **ev.summarise(vals, strata, n_boot=n_boot),
                        delta_mean=math.nan, delta_ci_low=math.nan, delta_ci_high=math.nan)
             if ref is not None and m.key != ref:
                 d = vals - values(scores[ref], name)  # paired: same episodes, same frames
-                lo, hi = bootstrap_mean_ci(d, strata, n_boot=n_boot)
+                lo, hi = ev.bootstrap_mean_ci(d, strata, n_boot=n_boot)
                 row.update(delta_mean=float(np.nanmean(d)), delta_ci_low=lo, delta_ci_high=hi)
             out.append(row)
     return out
-
-
-def specificity(true: list[EpisodeScore], distr: list[EpisodeScore]) -> int:
-    """Episodes whose first->last reward is larger with the true goal than with the distractor."""
-    return sum(
-        int(a.metrics.jump_reward > b.metrics.jump_reward) for a, b in zip(true, distr, strict=True)
-    )
 
 
 def bonus_rows(res: BenchResult) -> list[dict]:
@@ -91,7 +79,7 @@ def bonus_rows(res: BenchResult) -> list[dict]:
         if not scores:
             continue
         phis = [np.asarray(s.potentials, np.float64) for s in scores]
-        span, sigmas = bonus_activation(phis, tau=tau, k=k)
+        span, sigmas = ev.bonus_activation(phis, tau=tau, k=k)
         episodes = [{"seed": int(s.seed), "stages": [float(x) for x in s.stages],
                      "potential": phi.tolist(), "sigma_absolute": sa, "sigma_relative": sr}
                     for s, phi, (sa, sr) in zip(scores, phis, sigmas, strict=True)]
@@ -150,7 +138,8 @@ def _md_counts_table(res: BenchResult, scores, with_quoted: bool, distr=None) ->
             f"{_ms(r['latency_ms'] / 1e3)} |"
         )
         if distr is not None:
-            line += f" {specificity(distr[r['method']], scores[r['method']])}/{r['n_episodes']} |"
+            spec = ev.specificity(distr[r["method"]], scores[r["method"]])
+            line += f" {spec}/{r['n_episodes']} |"
         lines.append(line)
     if not any(m.kind == "caption" for m in res.methods):
         lines.append(
@@ -163,17 +152,17 @@ def _md_counts_table(res: BenchResult, scores, with_quoted: bool, distr=None) ->
 def _md_seeded_table(res: BenchResult, scores, distr=None) -> list[str]:
     rows = {(r["method"], r["metric"]): r for r in seeded_rows(res, scores)}
     ref = res.reference
-    head = "| Method | " + " | ".join(METRICS) + f" | Δfta vs {ref} [95% CI] |"
-    lines = _header(head, "|---" * (len(METRICS) + 2) + "|", distr)
+    head = "| Method | " + " | ".join(ev.METRICS) + f" | Δfta vs {ref} [95% CI] |"
+    lines = _header(head, "|---" * (len(ev.METRICS) + 2) + "|", distr)
     for m in res.methods:
         cells = [f"{_fmt(r['mean'])} ± {_fmt(r['std'])} [{_fmt(r['ci_low'])}, "
-                 f"{_fmt(r['ci_high'])}]" for r in (rows[m.key, name] for name in METRICS)]
+                 f"{_fmt(r['ci_high'])}]" for r in (rows[m.key, name] for name in ev.METRICS)]
         r = rows[m.key, "fta"]
         delta = "reference" if m.key == ref else (
             f"{r['delta_mean']:+.2f} [{_fmt(r['delta_ci_low'])}, {_fmt(r['delta_ci_high'])}]")
         line = f"| {_label(res, m.key)} | " + " | ".join(cells) + f" | {delta} |"
         if distr is not None:
-            line += f" {specificity(distr[m.key], scores[m.key])}/{len(scores[m.key])} |"
+            line += f" {ev.specificity(distr[m.key], scores[m.key])}/{len(scores[m.key])} |"
         lines.append(line)
     return lines
 
@@ -194,14 +183,11 @@ def _md_bonus(res: BenchResult) -> list[str]:
         return []
     c = res.config
     lines = [
-        "",
-        f"### Completion bonus at the keyframes ({rows[0]['method']})",
-        "",
+        "", f"### Completion bonus at the keyframes ({rows[0]['method']})", "",
         f"σ = σ(k (Φ̂ − τ)), τ = {c.tau:g}, k = {c.k:g}; absolute: Φ̂ = Φ (the paper's); "
         "relative: Φ̂ = (Φ − Φ(0 %)) / tau_span, tau_span = the task's mean Φ(100 %) − Φ(0 %) "
         "(`RewardZeroConfig(tau_mode=\"relative\")`, docs/reward.md).",
-        "",
-        "| Task | Seed | Φ at keyframes | σ, absolute τ | σ, relative τ |",
+        "", "| Task | Seed | Φ at keyframes | σ, absolute τ | σ, relative τ |",
         "|---|---|---|---|---|",
     ]
     for r in rows:
@@ -370,8 +356,7 @@ def plot_keyframes(res: BenchResult, path: Path) -> Path:
         for j in range(k):
             ax = fig.add_subplot(len(eps), k, i * k + j + 1)
             ax.imshow(e.frames[j])
-            ax.set_xticks([])
-            ax.set_yticks([])
+            ax.set(xticks=[], yticks=[])
             ax.set_title(f"{e.stages[j] * 100:.0f}% (progress {e.progress[j]:.2f})", fontsize=8)
             if j == 0:
                 ax.set_ylabel(f"{e.task}\nseed {e.seed}", fontsize=8)
@@ -431,10 +416,8 @@ def plot_seeded(res: BenchResult, path: Path) -> Path:
 def write_figures(res: BenchResult, out: Path) -> dict[str, Path]:
     """keyframes.png, potential_vs_completion.png and (seeded runs) seeded_potentials.png."""
     out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "keyframes": plot_keyframes(res, out / "keyframes.png"),
-        "potentials": plot_potentials(res, out / "potential_vs_completion.png"),
-    }
+    paths = {"keyframes": plot_keyframes(res, out / "keyframes.png"),
+             "potentials": plot_potentials(res, out / "potential_vs_completion.png")}
     if res.seeded:
         paths["seeded"] = plot_seeded(res, out / "seeded_potentials.png")
     return paths
