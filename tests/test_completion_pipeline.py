@@ -250,3 +250,21 @@ def test_cache_key_follows_task_and_oracle_code():
     assert a == code_digest(open_drawer_oracle.oracle, *open_drawer.OpenDrawer.__mro__)  # stable
     assert a != code_digest(*open_drawer.OpenDrawer.__mro__)  # the oracle's source counts
     assert a != code_digest(*push_cube.PushCube.__mro__, open_drawer_oracle.oracle)
+
+
+def test_random_weights_say_so_in_the_report():
+    """An embedder holding the random-weight fixture is reported as such: the text cache the
+    benchmark wraps around the embedder must not hide its config."""
+    from rzjax.clip.config import RANDOM_FIXTURE, model
+    from rzjax.completion.report import markdown_report
+
+    env = LineEnv(name="push_cube", goal="The cube is at the target position")
+    cfg = BenchConfig(tasks=("push_cube",), run_seeded=False, run_distractor=False, n_boot=100,
+                      latency_repeats=1, paper_episodes="rollout")
+    fixture = FakeEmbedder()
+    fixture.config = model(RANDOM_FIXTURE).config
+    for embedder, random in ((fixture, True), (FakeEmbedder(), False)):
+        res = run_benchmark(cfg, embedder, out_dir=None, loader=lambda n, h, w: handle(env),
+                            log=lambda s: None)
+        assert res.random_weights == random
+        assert ("these numbers say nothing about CLIP" in markdown_report(res)) == random

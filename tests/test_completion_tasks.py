@@ -60,6 +60,7 @@ def test_pipeline_writes_table_and_figures(bench):
         assert paths[key].is_file() and paths[key].stat().st_size > 0, key
     md = paths["md"].read_text()
     assert "tiny-random (RANDOM WEIGHTS, test fixture, not CLIP)" in md
+    assert res.random_weights and "these numbers say nothing about CLIP" in md
     assert "quoted (paper Tab. 2" in md and "13/18" in md
     # paper set: drawer x2, anymal, push, peg, stack (6 episodes, 18 transitions)
     expected = [t for t in TASK_ORDER for _ in range(2 if t == "open_drawer" else 1)]

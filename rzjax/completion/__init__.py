@@ -228,7 +228,7 @@ def run_benchmark(
     timings["total_s"] = time.perf_counter() - t_all
     dev = jax.devices()[0]
     return BenchResult(
-        config=config, clip_label=clip_label, random_weights=has_random_weights(embedder),
+        config=config, clip_label=clip_label, random_weights=has_random_weights(raw_embedder),
         device=f"{dev.platform}:{getattr(dev, 'device_kind', '')}", methods=methods,
         tasks=tasks, paper_episodes=paper_eps, seeded_episodes=seeded_eps, rejected=rejected,
         **scores, latency_s=latency, goals=goals, distractors=distractors, baselines=baselines,
