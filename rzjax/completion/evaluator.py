@@ -77,7 +77,7 @@ class Method:
             raise ValueError(f"Method {self.key!r}: alpha={self.alpha} must be in [0, 1]")
 
 
-def default_methods(alphas: Sequence[float] = (1.0, 0.9, 0.7, 0.5), vlmrm_alpha: float = 0.5,
+def default_methods(alphas: Sequence[float], vlmrm_alpha: float,
                     with_caption: bool = False) -> tuple[Method, ...]:
     """CLIP-direct for each alpha (0.7 highlighted), VLM-RM, and the caption potential if asked."""
     out = [
@@ -227,7 +227,7 @@ def bootstrap_mean_ci(values: np.ndarray, strata: Sequence[str] | None = None, *
     return float(lo), float(hi)
 
 
-def summarise(values: np.ndarray, strata: Sequence[str], *, n_boot: int = 2000) -> dict:
+def summarise(values: np.ndarray, strata: Sequence[str], *, n_boot: int) -> dict:
     """mean, std (ddof=1), stratified bootstrap 95 % CI and count of the finite ``values``."""
     if len(values) != len(strata):
         raise ValueError(f"{len(values)} values but {len(strata)} strata labels")
@@ -364,7 +364,7 @@ def score(episodes: Sequence[Episode], methods: Sequence[Method], embedder: Any,
 
 def measure_latency(method: Method, embedder: Any, frame: np.ndarray, goal_emb: np.ndarray,
                     baseline_emb: np.ndarray, *, captioner: Captioner | None = None,
-                    repeats: int = 10) -> float:
+                    repeats: int) -> float:
     """Median seconds to turn one uint8[H, W, 3] frame into its potential (compiled, warm)."""
     x = jnp.asarray(frame[None])
     g = jnp.asarray(goal_emb)
