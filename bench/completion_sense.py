@@ -23,7 +23,9 @@ from pathlib import Path
 
 from rzjax import caches, validate
 from rzjax.cli import OneLineParser, run_main
+from rzjax.completion import BenchConfig, episodes, rollout, run_benchmark
 from rzjax.completion.paper import TASK_ORDER
+from rzjax.completion.report import write_figures, write_tables
 from rzjax.errors import UsageError, UserError
 
 PROG = "completion_sense"
@@ -278,12 +280,10 @@ def load_embedder(name: str, cache_dir: str | None = None, dtype: str = "float32
 
 def _available_tasks(names: Sequence[str], skip: bool, height: int, width: int):
     """Load each task once (cached for the run); drop failing ones only with ``skip``."""
-    from rzjax.completion.episodes import default_task_loader
-
     handles, missing = {}, {}
     for t in names:
         try:
-            handles[t] = default_task_loader(t, height, width)
+            handles[t] = episodes.default_task_loader(t, height, width)
         except Exception as e:  # noqa: BLE001 - reported, and fatal unless --skip-missing-tasks
             if not skip:
                 raise UsageError(
@@ -303,12 +303,8 @@ def compilation_cache_dir(a: argparse.Namespace, env: Mapping[str, str]) -> str 
 
 
 def _run(a: argparse.Namespace) -> int:
-    fields = _validate(a)  # before the heavy imports: a bad flag answers at once
+    fields = _validate(a)  # before any model or task loads: a bad flag answers at once
     clip_name = _clip_name(a)
-
-    from rzjax.completion import BenchConfig, run_benchmark
-    from rzjax.completion.report import write_figures, write_tables
-
     caches.configure_compilation_cache(a.compilation_cache, enabled=not a.no_compilation_cache)
     captioner = _import("--captioner", a.captioner) if a.captioner else None
     text_embed = _import("--text-embedder", a.text_embedder) if a.text_embedder else None
@@ -348,16 +344,12 @@ def _stored_episodes(a: argparse.Namespace) -> int:
     unknown = sorted(set(tasks) - set(TASK_ORDER))
     if unknown:
         raise UsageError(f"--tasks: {unknown} are not paper tasks; valid: {','.join(TASK_ORDER)}")
-    from rzjax.completion import episodes  # jax and the tasks: after the flags
-    from rzjax.completion.rollout import regenerate
-
-    try:
-        entries = regenerate(a.episodes_file, tasks, write=a.regenerate_episodes,
-                             log=lambda s: print(s, flush=True))
-    except OSError as e:  # the file cannot be written: one line (rzjax.cli)
-        raise UserError(f"cannot write {a.episodes_file or episodes.default_store_path()}: "
-                        f"{e}") from e
     path = Path(a.episodes_file or episodes.default_store_path())
+    try:
+        entries = rollout.regenerate(path, tasks, write=a.regenerate_episodes,
+                                     log=lambda s: print(s, flush=True))
+    except OSError as e:  # e.g. a read-only install: one line (--episodes-file writes elsewhere)
+        raise UserError(f"{path}: {e}") from e
     changed = [n for n, e in entries.items() if episodes.compare(path, n, e) != episodes.UNCHANGED]
     return 1 if a.check_episodes and changed else 0
 
@@ -369,17 +361,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
-    from rzjax.completion.episodes import MissingEpisodesError, StaleEpisodesError
-    from rzjax.completion.rollout import NoSuccessError
-
     a = build_parser().parse_args(argv)
     try:
         if a.regenerate_episodes or a.check_episodes:
             return _stored_episodes(a)
         return _run(a)
-    except (MissingEpisodesError, StaleEpisodesError) as e:  # the stored states cannot serve
+    except (episodes.MissingEpisodesError, episodes.StaleEpisodesError) as e:
+        # The stored states cannot serve: live rollouts can (the hint follows the type).
         raise UserError(f"{' '.join(str(e).split())} (or pass --live-episodes)") from e
-    except NoSuccessError as e:  # the message is the whole story: one line, no traceback
+    except rollout.NoSuccessError as e:  # the message is the whole story: one line
         raise UserError(" ".join(str(e).split())) from e
 
 
