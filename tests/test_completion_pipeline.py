@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from brax.envs.base import State
 
-from rzjax.completion.benchmark import BenchConfig, run_benchmark
-from rzjax.completion.episodes import TaskHandle, collect_episodes
+from rzjax.completion import BenchConfig, run_benchmark
+from rzjax.completion.episodes import TaskHandle
 from rzjax.completion.report import FILES, write_figures, write_tables
-from rzjax.completion.rollout import make_rollout
+from rzjax.completion.rollout import NoSuccessError, collect_episodes, make_rollout
 
 
 class LineEnv:
@@ -127,7 +127,7 @@ def test_collect_caches_and_rejects(tmp_path):
     again, _ = collect_episodes(h, 3, (0, 0.5, 1), cache_dir=tmp_path, log=logs.append, batch=2)
     assert not logs  # served from the .npz cache
     np.testing.assert_array_equal(again[2].frames, valid[2].frames)
-    with pytest.raises(RuntimeError, match="succeeded"):
+    with pytest.raises(NoSuccessError, match="succeeded"):
         collect_episodes(
             handle(LineEnv(step=0.1, cap=0.5), 10),
             2,
@@ -243,10 +243,28 @@ def test_caption_method_is_pluggable(tmp_path):
 
 def test_cache_key_follows_task_and_oracle_code():
     """Cached episodes must be re-rolled when the task or oracle code changes."""
-    from rzjax.completion.episode_store import code_digest
+    from rzjax.completion.episodes import code_digest
     from rzjax.tasks import open_drawer, open_drawer_oracle, push_cube
 
     a = code_digest(*open_drawer.OpenDrawer.__mro__, open_drawer_oracle.oracle)
     assert a == code_digest(open_drawer_oracle.oracle, *open_drawer.OpenDrawer.__mro__)  # stable
     assert a != code_digest(*open_drawer.OpenDrawer.__mro__)  # the oracle's source counts
     assert a != code_digest(*push_cube.PushCube.__mro__, open_drawer_oracle.oracle)
+
+
+def test_random_weights_say_so_in_the_report():
+    """An embedder holding the random-weight fixture is reported as such: the text cache the
+    benchmark wraps around the embedder must not hide its config."""
+    from rzjax.clip.config import RANDOM_FIXTURE, model
+    from rzjax.completion.report import markdown_report
+
+    env = LineEnv(name="push_cube", goal="The cube is at the target position")
+    cfg = BenchConfig(tasks=("push_cube",), run_seeded=False, run_distractor=False, n_boot=100,
+                      latency_repeats=1, paper_episodes="rollout")
+    fixture = FakeEmbedder()
+    fixture.config = model(RANDOM_FIXTURE).config
+    for embedder, random in ((fixture, True), (FakeEmbedder(), False)):
+        res = run_benchmark(cfg, embedder, out_dir=None, loader=lambda n, h, w: handle(env),
+                            log=lambda s: None)
+        assert res.random_weights == random
+        assert ("these numbers say nothing about CLIP" in markdown_report(res)) == random
