@@ -116,4 +116,4 @@ def test_seeded_summary():
     )
     assert s["rho"]["ci_low"] <= s["rho"]["mean"] <= s["rho"]["ci_high"]
     with pytest.raises(ValueError, match="strata labels"):
-        m_.summarise(np.zeros(3), strata)
+        m_.summarise(np.zeros(3), strata, n_boot=500)
